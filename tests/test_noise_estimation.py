@@ -82,3 +82,24 @@ def test_mahalanobis_distances_are_chi_square_6_for_correct_poses():
     d2 = np.concatenate(d2)
     assert np.mean(d2) == pytest.approx(6.0, rel=0.08)
     assert np.mean(d2 > 22.46) < 0.004  # the 99.9% quantile
+
+
+def test_planar_motion_with_an_exact_robot_estimates_the_camera_noise() -> None:
+    """Planar motion leaves X's offset along the axis free: the REML correction counts only the
+    free parameters (the gauge is fixed), so the information stays invertible whatever the BLAS
+    rounds, and the camera noise is recovered (this case raised 'Singular matrix' before)."""
+    from handeye.geometry import matrix_from_rotvec, transform_from, transform_inverse
+    from helpers import perturb
+
+    rng = np.random.default_rng(3)
+    angles = rng.uniform(-1.5, 1.5, 12)
+    R = matrix_from_rotvec(np.outer(angles, [0, 0, 1.0]))
+    t = np.column_stack([rng.uniform(0.3, 0.7, 12), rng.uniform(-0.3, 0.3, 12), np.full(12, 0.4)])
+    G = transform_from(R, t)
+    d = simulate(12, rng=3)
+    C = perturb(transform_inverse(d.X) @ transform_inverse(G) @ d.Y, 1e-3, 1e-3, rng)
+    cal = handeye.calibrate(G, C)
+    assert cal.diagnostics["unobservable"] == ["translation along the rotation axis"]
+    noise = cal.diagnostics["noise"]
+    assert 0.7 < noise["camera_rotation_deg"] / np.degrees(1e-3) < 1.3
+    assert noise["robot_rotation_deg"] < 0.2 * noise["camera_rotation_deg"]

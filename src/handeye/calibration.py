@@ -265,21 +265,23 @@ def calibrate_auto(
         X0 = _gauge_fixed(X0, deficiency, axis)
     Y0 = estimate_Y(G[inliers], X0, C[inliers])
 
+    if deficiency:  # hold the documented choice: X's offset along (and rotation about) the axis
+        fixed = np.zeros((deficiency, 12))
+        fixed[0, 3:6] = axis
+        if deficiency > 1:
+            fixed[1, 0:3] = axis
     estimate: NoiseEstimate | None = None
 
     def noise_at(X: Array, Y: Array, mask: NDArray[np.bool_]) -> NoiseModel:
         nonlocal estimate
         if noise is not None:
             return noise
-        estimate = estimate_noise(G[mask], T_ct[mask], X, Y, setup=setup, start=estimate)
+        estimate = estimate_noise(
+            G[mask], T_ct[mask], X, Y, setup=setup, start=estimate, fixed=fixed
+        )
         return estimate.model
 
     model = noise_at(X0, Y0, inliers)
-    if deficiency:  # hold the documented choice: X's offset along (and rotation about) the axis
-        fixed = np.zeros((deficiency, 12))
-        fixed[0, 3:6] = axis
-        if deficiency > 1:
-            fixed[1, 0:3] = axis
     # a robust fit on every pose the pre-filter kept: RANSAC only gave the start
     kept = ~flagged if np.sum(~flagged) >= 3 else np.ones(n, dtype=bool)
     fit = fit_maximum_likelihood(

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from handeye.estimation.likelihood import chain_residual_model
+from handeye.estimation.likelihood import NULL_RTOL, chain_residual_model
 from handeye.estimation.model import NoiseModel
 
 __all__ = ["NoiseEstimate", "chain_mahalanobis", "estimate_noise"]
@@ -42,6 +42,8 @@ __all__ = ["NoiseEstimate", "chain_mahalanobis", "estimate_noise"]
 MAX_SCORING_STEPS = 50
 #: Stop when no log-variance changes by more than this (0.05% in a standard deviation).
 SCORING_TOLERANCE = 1e-3
+#: Largest change of a log-variance in one scoring step (a factor of e^4, 55, in a variance).
+MAX_LOG_STEP = 4.0
 
 Array = NDArray[np.float64]
 
@@ -69,6 +71,29 @@ def _chain_covariances(A: Array, p: Array) -> Array:
     return Sigma
 
 
+def _pseudo_inverse_and_logdet(F: Array) -> tuple[Array, float]:
+    """Inverse and log-determinant of the information ``F`` of the fitted parameters, restricted
+    to its informative directions (relative eigenvalue above ``NULL_RTOL``, Jacobi-scaled so that
+    units do not matter): a direction the poses do not determine carries no REML correction,
+    whatever rounding leaves in it."""
+    d = np.sqrt(np.maximum(np.diag(F), 1e-300))
+    evals, evecs = np.linalg.eigh(F / np.outer(d, d))
+    keep = evals > NULL_RTOL * max(float(evals[-1]), 1e-300)
+    inv = (evecs[:, keep] / evals[keep]) @ evecs[:, keep].T / np.outer(d, d)
+    return inv, float(np.sum(np.log(evals[keep])) + 2.0 * np.sum(np.log(d)))
+
+
+def _free_directions(fixed: Array | None, size: int = 12) -> Array:
+    """An orthonormal basis (size, size - k) of the parameter directions orthogonal to the
+    ``fixed`` ones (k, size): the gauge of a degenerate motion is not fitted, so the REML
+    correction counts only the free parameters."""
+    if fixed is None or len(fixed) == 0:
+        return np.eye(size)
+    u, s, _ = np.linalg.svd(np.asarray(fixed, dtype=np.float64).T, full_matrices=True)
+    rank = int(np.sum(s > 1e-12 * s[0]))
+    return u[:, rank:]
+
+
 def _negative_restricted_log_likelihood(
     log_p: Array, A: Array, eps: Array, J: Array
 ) -> tuple[float, Array, Array]:
@@ -86,10 +111,8 @@ def _negative_restricted_log_likelihood(
     Sigma_inv = np.linalg.inv(Sigma)
     _, logdet = np.linalg.slogdet(Sigma)
     z = np.einsum("nij,nj->ni", Sigma_inv, eps)
-    SiJ = Sigma_inv @ J  # (n, 6, 12)
-    F = np.einsum("nji,njk->ik", J, SiJ)
-    F_inv = np.linalg.inv(F)
-    _, logdet_F = np.linalg.slogdet(F)
+    SiJ = Sigma_inv @ J  # (n, 6, k)
+    F_inv, logdet_F = _pseudo_inverse_and_logdet(np.einsum("nji,njk->ik", J, SiJ))
     value = 0.5 * float(np.sum(logdet) + np.sum(z * eps) + logdet_F)
     # d/dp_k = 1/2 [tr(S^-1 D_k) - z^T D_k z - tr(F^-1 sum_i (S^-1 J)^T D_k (S^-1 J))]
     AtSi = np.swapaxes(A, -1, -2) @ Sigma_inv  # (n, 3, 6)
@@ -129,6 +152,7 @@ def estimate_noise(
     setup: str,
     translation_split: float = 0.5,
     start: NoiseEstimate | None = None,
+    fixed: Array | None = None,
 ) -> NoiseEstimate:
     """Estimate the noise levels from the residuals of the poses at (X, Y).
 
@@ -144,12 +168,16 @@ def estimate_noise(
         The robot's share of the (non-identifiable) split of the translation variance.
     start:
         A previous estimate to start from (the default starts from the residuals' own scale).
+    fixed:
+        (k, 12) parameter directions of X and Y held fixed (the gauge of a degenerate motion, as
+        in :func:`~handeye.estimation.likelihood.fit_maximum_likelihood`): not counted as fitted.
 
     Returns
     -------
     NoiseEstimate
     """
     eps, A_rot, _, J = chain_residual_model(T_base_gripper, T_cam_target, X, Y, setup)
+    J = J @ _free_directions(fixed)
     rot_var = max(float(np.mean(eps[:, :3] ** 2)), 1e-16)
     trans_var = max(float(np.mean(eps[:, 3:] ** 2)), 1e-16)
     log_p = np.log([0.5 * rot_var, 0.5 * rot_var, trans_var])
@@ -160,12 +188,16 @@ def estimate_noise(
     value, grad, info = _negative_restricted_log_likelihood(log_p, A_rot, eps, J)
     for _ in range(MAX_SCORING_STEPS):
         # Fisher scoring in the log-variances, halving the step until the objective decreases
-        step = -np.linalg.solve(info + 1e-12 * np.eye(3), grad)
+        step = -np.linalg.lstsq(info, grad, rcond=1e-12)[0]
+        step *= min(1.0, MAX_LOG_STEP / max(float(np.max(np.abs(step))), 1e-300))
         for _ in range(20):
             trial = np.clip(log_p + step, floor, floor + 40.0)
-            trial_value, trial_grad, trial_info = _negative_restricted_log_likelihood(
-                trial, A_rot, eps, J
-            )
+            try:
+                trial_value, trial_grad, trial_info = _negative_restricted_log_likelihood(
+                    trial, A_rot, eps, J
+                )
+            except np.linalg.LinAlgError:  # a covariance singular to rounding: step too far
+                trial_value = np.inf
             if trial_value <= value:
                 break
             step *= 0.5
