@@ -16,6 +16,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from handeye import io
 from handeye.errors import InputError
 from handeye.geometry import matrix_from_quat, quat_from_matrix, rotvec_from_matrix
 from handeye.io import files
@@ -26,6 +27,7 @@ from handeye.io.formats import (
     read_poses,
     write_poses,
 )
+from handeye.sim import simulate
 from helpers import assert_transforms_close, sample_transforms, transforms
 
 
@@ -749,3 +751,16 @@ def test_io_is_an_edge_imported_lazily():
     )
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
     subprocess.run([sys.executable, "-c", code], check=True, env=env)
+
+
+@pytest.mark.parametrize("fmt", io.FORMATS)
+def test_the_format_table_names_every_format_and_its_default_name_reads_back(fmt, tmp_path):
+    """One table of formats and names (``io.SUFFIXES``, ``io.DEFAULT_SUFFIX``): a file written
+    under the default name of its format is read back as that format without naming it."""
+    assert set(io.SUFFIXES) == set(io.DEFAULT_SUFFIX) == set(io.FORMATS)
+    d = simulate(4, rng=0)
+    path = tmp_path / f"poses{io.DEFAULT_SUFFIX[fmt]}"
+    stamps = np.arange(4.0) if fmt == "tum" else None
+    io.write_poses(path, d.T_base_gripper, stamps=stamps, format=fmt)
+    back = io.read_poses(path)
+    np.testing.assert_allclose(back.poses, d.T_base_gripper, atol=1e-9)

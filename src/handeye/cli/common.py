@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from handeye.errors import InputError
+from handeye.io.formats import FORMATS
 from handeye.result import Frames
 
 __all__ = [
@@ -56,12 +57,12 @@ def add_input_arguments(parser: argparse.ArgumentParser) -> None:
     files.add_argument("--camera", metavar="FILE", help="camera poses T_cam_target (same formats)")
     files.add_argument(
         "--robot-format",
-        choices=("csv", "tum", "mat4", "json", "yaml"),
+        choices=FORMATS,
         help="format of --robot (default: from the extension or the content)",
     )
     files.add_argument(
         "--camera-format",
-        choices=("csv", "tum", "mat4", "json", "yaml"),
+        choices=FORMATS,
         help="format of --camera (default: from the extension or the content)",
     )
     files.add_argument(

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-FORMATS = ("csv", "tum", "mat4", "json", "yaml")
+from handeye.io.formats import FORMATS
 
 EXAMPLES = """\
 examples:

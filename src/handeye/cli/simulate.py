@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from handeye.errors import InputError
+from handeye.io.formats import DEFAULT_SUFFIX, FORMATS
 
 EXAMPLES = """\
 examples:
@@ -15,8 +16,6 @@ examples:
   handeye simulate -o sim/ --poses 30 --format tum --setup eye-to-hand --outliers 0.1
   handeye simulate -o sim/ --noise 0.02,0.2,0.1,1.0 --units mm --seed 7
 """
-
-_EXTENSIONS = {"csv": ".csv", "tum": ".tum", "mat4": ".txt", "json": ".json", "yaml": ".yaml"}
 
 
 def add_parser(commands: Any) -> None:
@@ -30,7 +29,7 @@ def add_parser(commands: Any) -> None:
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="folder to write into")
     p.add_argument("--poses", type=int, default=20, help="number of poses (default 20)")
     p.add_argument("--setup", choices=("eye-in-hand", "eye-to-hand"), default="eye-in-hand")
-    p.add_argument("--format", choices=tuple(_EXTENSIONS), default="csv", help="pose file format")
+    p.add_argument("--format", choices=FORMATS, default="csv", help="pose file format")
     p.add_argument(
         "--noise",
         metavar="RD,RMM,CD,CMM",
@@ -73,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
     )
     folder = Path(args.output)
     folder.mkdir(parents=True, exist_ok=True)
-    ext = _EXTENSIONS[args.format]
+    ext = DEFAULT_SUFFIX[args.format]
     stamps = np.arange(args.poses, dtype=np.float64) + 1700000000.0
     use_stamps = args.stamps or args.format == "tum"
     robot, camera = folder / f"robot{ext}", folder / f"camera{ext}"

@@ -27,7 +27,9 @@ from handeye.io.exports import (
 )
 from handeye.io.files import atomic_write
 from handeye.io.formats import (
+    DEFAULT_SUFFIX,
     FORMATS,
+    SUFFIXES,
     MissingDependencyError,
     PoseSet,
     format_poses,
@@ -38,7 +40,9 @@ from handeye.io.formats import (
 from handeye.io.matching import Matched, match_poses
 
 __all__ = [
+    "DEFAULT_SUFFIX",
     "FORMATS",
+    "SUFFIXES",
     "BagPoses",
     "Matched",
     "MissingDependencyError",

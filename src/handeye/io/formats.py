@@ -65,14 +65,20 @@ UNITS = {"m": 1.0, "mm": 1e-3}
 #: Largest ``| |q| - 1 |`` or ``max |R^T R - I|`` repaired (with a warning); beyond it is an error.
 REPAIR_ATOL = 1e-3
 
-_EXTENSIONS = {
-    ".csv": "csv",
-    ".tum": "tum",
-    ".mat4": "mat4",
-    ".json": "json",
-    ".yaml": "yaml",
-    ".yml": "yaml",
+#: The one table of pose formats and file names: the suffix each format is written with, and
+#: the suffixes read as it (a ``.txt`` name says no format: it is sniffed when read, and a
+#: writer must name the format).
+SUFFIXES = {
+    "csv": (".csv",),
+    "tum": (".tum",),
+    "mat4": (".mat4",),
+    "json": (".json",),
+    "yaml": (".yaml", ".yml"),
 }
+#: The name a writer that chooses the file name gives each format (``mat4`` files are commonly
+#: ``.txt`` in MATLAB toolboxes; the format is then named, not implied).
+DEFAULT_SUFFIX = {"csv": ".csv", "tum": ".tum", "mat4": ".txt", "json": ".json", "yaml": ".yaml"}
+_FORMAT_OF_SUFFIX = {suffix: fmt for fmt, names in SUFFIXES.items() for suffix in names}
 _STAMP_NAMES = ("stamp", "time", "timestamp", "t")
 _TRANSLATION = ("x", "y", "z")
 _QUATERNION = ("qw", "qx", "qy", "qz")
@@ -309,7 +315,7 @@ def _read_text(path: Path, source: str) -> str:
 
 
 def _format_from_name(source: str) -> str | None:
-    return _EXTENSIONS.get(Path(source).suffix.lower())
+    return _FORMAT_OF_SUFFIX.get(Path(source).suffix.lower())
 
 
 def _sniff(text: str, source: str) -> str:

@@ -378,8 +378,7 @@ def render_image_set(
             raise InputError(f"{path}: could not encode the image")
         path.write_bytes(png.tobytes())
         paths.append(path)
-    ext = {"csv": ".csv", "tum": ".tum", "mat4": ".txt", "json": ".json", "yaml": ".yaml"}
-    robot_path = root / f"robot{ext[pose_format]}"
+    robot_path = root / f"robot{io.DEFAULT_SUFFIX[pose_format]}"
     G = data.T_base_gripper[keep]
     stamps = np.arange(n, dtype=np.float64) if pose_format == "tum" else None
     io.write_poses(robot_path, G, stamps=stamps, format=pose_format)
