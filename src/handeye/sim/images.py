@@ -339,7 +339,7 @@ def render_image_set(
     from handeye import io
     from handeye.vision.intrinsics import write_intrinsics
 
-    cv2 = require_opencv()
+    require_opencv()  # before any work
     board = parse_board(board)
     robot_noise = Noise(0.01, 0.05) if robot_noise is None else robot_noise
     image_noise = ImageNoise() if image_noise is None else image_noise
@@ -367,17 +367,7 @@ def render_image_set(
     T = T_cam_board[keep]
     root = Path(folder)
     root.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for k, T_k in enumerate(T):
-        image = render_camera_view(
-            board, intrinsics, T_k, noise=image_noise, rng=gen, supersample=supersample
-        )
-        path = root / f"image_{k:03d}.png"
-        ok, png = cv2.imencode(".png", image)
-        if not ok:
-            raise InputError(f"{path}: could not encode the image")
-        path.write_bytes(png.tobytes())
-        paths.append(path)
+    paths = _write_images(root, board, intrinsics, T, image_noise, gen, supersample)
     robot_path = root / f"robot{io.DEFAULT_SUFFIX[pose_format]}"
     G = data.T_base_gripper[keep]
     stamps = np.arange(n, dtype=np.float64) if pose_format == "tum" else None
@@ -389,27 +379,10 @@ def render_image_set(
         intrinsics.K,
         intrinsics.dist,
     ).reshape(n, -1, 2)
-    truth = {
-        "setup": setup,
-        "board": board.spec,
-        "X": X.tolist(),
-        "Y": Y.tolist(),
-        "intrinsics": intrinsics.to_dict(),
-        "robot_noise": {
-            "rotation_deg": robot_noise.robot_rotation_deg,
-            "translation_mm": robot_noise.robot_translation_mm,
-        },
-        "image_noise": {
-            "blur_px": image_noise.blur_px,
-            "noise_grey": image_noise.noise_grey,
-            "gain": list(image_noise.gain),
-            "offset": list(image_noise.offset),
-            "falloff": image_noise.falloff,
-        },
-        "images": [p.name for p in paths],
-        "true_T_base_gripper": data.true_T_base_gripper[keep].tolist(),
-        "T_cam_target": T.tolist(),
-    }
+    truth = _truth(setup, board, X, Y, intrinsics, robot_noise, image_noise, paths)
+    truth.update(
+        true_T_base_gripper=data.true_T_base_gripper[keep].tolist(), T_cam_target=T.tolist()
+    )
     io.atomic_write(root / "truth.json", json.dumps(truth, indent=1) + "\n")
     return RenderedSet(
         folder=root,
@@ -427,3 +400,60 @@ def render_image_set(
         robot_noise=robot_noise,
         image_noise=image_noise,
     )
+
+
+def _write_images(
+    root: Path,
+    board: Board,
+    intrinsics: Intrinsics,
+    T: Array,
+    image_noise: ImageNoise,
+    gen: np.random.Generator,
+    supersample: int,
+) -> list[Path]:
+    """Render and write ``image_000.png`` ... of the views ``T`` (n, 4, 4) ``T_cam_board``."""
+    cv2 = require_opencv()
+    paths = []
+    for k, T_k in enumerate(T):
+        image = render_camera_view(
+            board, intrinsics, T_k, noise=image_noise, rng=gen, supersample=supersample
+        )
+        path = root / f"image_{k:03d}.png"
+        ok, png = cv2.imencode(".png", image)
+        if not ok:
+            raise InputError(f"{path}: could not encode the image")
+        path.write_bytes(png.tobytes())
+        paths.append(path)
+    return paths
+
+
+def _truth(
+    setup: str,
+    board: Board,
+    X: Array,
+    Y: Array,
+    intrinsics: Intrinsics,
+    robot_noise: Noise,
+    image_noise: ImageNoise,
+    paths: list[Path],
+) -> dict[str, object]:
+    """The settings and the truth of a rendered set, for ``truth.json``."""
+    return {
+        "setup": setup,
+        "board": board.spec,
+        "X": X.tolist(),
+        "Y": Y.tolist(),
+        "intrinsics": intrinsics.to_dict(),
+        "robot_noise": {
+            "rotation_deg": robot_noise.robot_rotation_deg,
+            "translation_mm": robot_noise.robot_translation_mm,
+        },
+        "image_noise": {
+            "blur_px": image_noise.blur_px,
+            "noise_grey": image_noise.noise_grey,
+            "gain": list(image_noise.gain),
+            "offset": list(image_noise.offset),
+            "falloff": image_noise.falloff,
+        },
+        "images": [p.name for p in paths],
+    }
