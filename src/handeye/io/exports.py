@@ -1,7 +1,7 @@
 """A calibration for other tools: JSON/YAML results, ROS 2 static transforms, URDF, easy_handeye.
 
 Pure functions that return text; write it with :func:`~handeye.io.files.atomic_write` (or
-:func:`write_result`). A result is a dict shaped like the JSON contract of DESIGN.md
+:func:`write_result`). A result is a dict shaped like the JSON result (docs/formats.md)
 (``{"setup": ..., "X": {"parent", "child", "matrix", ...}, "Y": {...}, ...}``). Every number is
 written at full precision (``repr``), so reading it back gives the same float.
 
@@ -72,7 +72,7 @@ _TRANSFORM_ORDER = (
     "std_rotation_deg",
     "std_translation_mm",
 )
-#: The frames of X and Y in each setup (DESIGN.md), used when a result does not name them.
+#: The frames of X and Y in each setup (docs/conventions.md), used when a result does not name them.
 _DEFAULT_FRAMES = {
     "eye-in-hand": {"X": ("gripper", "camera"), "Y": ("base", "target")},
     "eye-to-hand": {"X": ("gripper", "target"), "Y": ("base", "camera")},

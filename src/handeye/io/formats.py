@@ -1,4 +1,4 @@
-"""Pose files: read and write ``csv``, ``tum``, ``mat4``, ``json`` and ``yaml`` (see DESIGN.md).
+"""Pose files: read and write ``csv``, ``tum``, ``mat4``, ``json`` and ``yaml`` (docs/formats.md).
 
 Every reader turns a file into a numeric table, one row per pose, with a label per column and the
 line (or ``poses[i]`` index) of each row; a :class:`_Layout` says which columns hold the stamp, the
@@ -253,7 +253,7 @@ def read_poses(
     units: str = "m",
     quaternion_order: str | None = None,
 ) -> PoseSet:
-    """Read a pose file of any format of DESIGN.md.
+    """Read a pose file of any format of :data:`FORMATS` (docs/formats.md).
 
     Parameters
     ----------

@@ -15,7 +15,7 @@ all pairs of poses), :mod:`~handeye.solvers.separable` (rotation first, then tra
 
 from handeye.solvers.registry import Solver, SolverResult, get, names, register
 
-# Importing a solver registers it: this order is the order of DESIGN.md and of names().
+# Importing a solver registers it: this order is that of names() and docs/contracts.md.
 # isort: off
 from handeye.solvers.daniilidis import (
     DaniilidisSolution,
