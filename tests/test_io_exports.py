@@ -148,14 +148,14 @@ def rebuild_from_arguments(arguments: list[str]) -> tuple[np.ndarray, str, str]:
 
 def test_ros2_static_transform_command():
     T = sample_transforms(np.random.default_rng(3), (), "uniform", 0.2)
-    command = ros2_static_transform_command(T, "tool0", "camera color optical")
+    command = ros2_static_transform_command(T, "tool0", "camera_color_optical")
     words = shlex.split(command)
     assert words[:4] == ["ros2", "run", "tf2_ros", "static_transform_publisher"]
     assert words[4::2] == ["--x", "--y", "--z", "--qx", "--qy", "--qz", "--qw", "--frame-id",
                            "--child-frame-id"]  # fmt: skip
     rebuilt, parent, child = rebuild_from_arguments(words[4:])
     np.testing.assert_allclose(rebuilt, T, rtol=0, atol=1e-15)
-    assert (parent, child) == ("tool0", "camera color optical")
+    assert (parent, child) == ("tool0", "camera_color_optical")
 
 
 def test_ros2_command_checks_the_transform():
@@ -234,11 +234,13 @@ def test_urdf_joint():
     np.testing.assert_allclose(euler_matrix(rpy), T[:3, :3], rtol=0, atol=1e-14)
 
 
-def test_urdf_joint_escapes_names():
-    joint = ET.fromstring(urdf_joint(np.eye(4), 'a"<b>', "c&d", name="my joint"))
-    assert joint.attrib["name"] == "my joint"
-    assert joint.find("parent").attrib["link"] == 'a"<b>'
-    assert joint.find("child").attrib["link"] == "c&d"
+def test_urdf_joint_names():
+    joint = ET.fromstring(urdf_joint(np.eye(4), "/robot1/base_link", "c_d", name="my_joint"))
+    assert joint.attrib["name"] == "my_joint"
+    assert joint.find("parent").attrib["link"] == "/robot1/base_link"
+    assert joint.find("child").attrib["link"] == "c_d"
+    with pytest.raises(InputError, match="joint name: 'my joint' is not a valid frame name"):
+        urdf_joint(np.eye(4), "a", "b", name="my joint")
 
 
 # -- easy_handeye -------------------------------------------------------------------------------

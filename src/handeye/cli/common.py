@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from handeye.errors import InputError
+from handeye.frames import check_frame_name
 from handeye.io.formats import FORMATS
 from handeye.result import Frames
 
@@ -196,7 +197,7 @@ def frames_from(text: str | None, setup: str) -> Frames:
     names = [s.strip() for s in text.split(",")]
     if len(names) != 4 or not all(names):
         raise InputError(f"--frames: expected four names BASE,GRIPPER,CAMERA,TARGET, got {text!r}")
-    return Frames(*names)
+    return Frames(*(check_frame_name(name, "--frames") for name in names))
 
 
 def noise_from(text: str | None) -> Any:
@@ -255,7 +256,7 @@ def write_outputs(
         io.write_result(output, result)
         written.append(output)
     for kind, which, path in exports:
-        io.atomic_write(path, _export_text(kind, which, result))
+        io.atomic_write(path, _export_text(kind, which, result), executable=kind == "ros2-command")
         written.append(str(path))
     if report:
         from handeye.report import write_report
@@ -276,7 +277,7 @@ def _export_text(kind: str, which: str | None, result: dict[str, Any]) -> str:
     if kind == "yaml":
         return io.to_yaml(result)
     if kind == "ros2-command":
-        return io.ros2_static_transform_command(X, parent, child) + "\n"
+        return io.ros2_static_transform_script(X, parent, child)
     if kind == "ros2-launch":
         return io.ros2_launch_snippet(X, parent, child)
     if kind == "urdf":

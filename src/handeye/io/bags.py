@@ -44,6 +44,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from handeye.errors import InputError, MissingDependencyError
+from handeye.frames import check_frame_name
 from handeye.geometry import (
     interpolate_transforms,
     matrix_from_quat,
@@ -111,12 +112,14 @@ def parse_frame_pair(text: str, option: str = "frames") -> tuple[str, str]:
     Raises
     ------
     InputError
-        Unless the text is two non-empty names joined by one ``:``.
+        Unless the text is two valid frame names (:func:`handeye.frames.check_frame_name`)
+        joined by one ``:``.
     """
     parts = text.split(":")
     if len(parts) != 2 or not all(p.strip() for p in parts):
         raise InputError(f"{option}: expected two frame names as PARENT:CHILD, got {text!r}")
-    return parts[0].strip(), parts[1].strip()
+    parent, child = (check_frame_name(p.strip(), option) for p in parts)
+    return parent, child
 
 
 def read_bag_poses(
@@ -260,7 +263,7 @@ def _check_pair(frames: Sequence[str], name: str) -> tuple[str, str]:
     a, b = _frame(frames[0].strip()), _frame(frames[1].strip())
     if not a or not b or a == b:
         raise InputError(f"{name} must be two different, non-empty frame names, got {frames!r}")
-    return a, b
+    return check_frame_name(a, name), check_frame_name(b, name)
 
 
 class _Samples:

@@ -25,6 +25,7 @@ import numpy.typing as npt
 from numpy.typing import NDArray
 
 from handeye.errors import InputError
+from handeye.frames import check_frame_name
 from handeye.geometry import matrix_from_rotvec, quat_from_matrix
 from handeye.io.files import atomic_write
 from handeye.io.formats import require_yaml
@@ -173,7 +174,13 @@ def _numbers(values: Array) -> list[str]:
     return [repr(v) for v in np.asarray(values, dtype=np.float64).tolist()]
 
 
+def _checked_frames(parent: object, child: object) -> tuple[str, str]:
+    """The two frame names of an export, checked (:func:`handeye.frames.check_frame_name`)."""
+    return check_frame_name(parent, "parent frame"), check_frame_name(child, "child frame")
+
+
 def _static_transform_arguments(T: npt.ArrayLike, parent: str, child: str) -> list[str]:
+    parent, child = _checked_frames(parent, child)
     t, R = _rigid(T)
     w, x, y, z = quat_from_matrix(R)
     names = ("--x", "--y", "--z", "--qx", "--qy", "--qz", "--qw")
@@ -196,26 +203,43 @@ def ros2_static_transform_command(T: npt.ArrayLike, parent: str, child: str) -> 
     return "ros2 run tf2_ros static_transform_publisher " + shlex.join(arguments)
 
 
+def ros2_static_transform_script(T: npt.ArrayLike, parent: str, child: str) -> str:
+    """A POSIX shell script running :func:`ros2_static_transform_command` (``#!/bin/sh``;
+    write it executable, as ``--export ros2-command=FILE`` does).
+
+    >>> import numpy as np
+    >>> print(ros2_static_transform_script(np.eye(4), "tool0", "camera").splitlines()[0])
+    #!/bin/sh
+    """
+    return (
+        "#!/bin/sh\n"
+        "# Publish a hand-eye calibration on /tf_static (ROS 2; written by handeye).\n"
+        f"exec {ros2_static_transform_command(T, parent, child)}\n"
+    )
+
+
 def ros2_launch_snippet(T: npt.ArrayLike, parent: str, child: str) -> str:
     """A ROS 2 Python launch file publishing ``T = T_parent_child`` with a
     ``static_transform_publisher`` node (the arguments of
     :func:`ros2_static_transform_command`)."""
     arguments = _static_transform_arguments(T, parent, child)
-    pairs = [
-        ", ".join(json.dumps(a) for a in arguments[k : k + 2]) for k in range(0, len(arguments), 2)
-    ]
+    pairs = [", ".join(repr(a) for a in arguments[k : k + 2]) for k in range(0, len(arguments), 2)]
     listed = "".join(f"                {pair},\n" for pair in pairs)
     node = "static_tf_" + re.sub(r"[^A-Za-z0-9]+", "_", f"{parent}_to_{child}").strip("_")
+    # the frame names appear only as string literals made by repr(), never in a comment or the
+    # docstring, so that no name can end a literal and become code
     return (
-        f'"""Publish the hand-eye calibration {parent} -> {child} (written by handeye)."""\n\n'
+        '"""Publish a hand-eye calibration as a static transform (written by handeye)."""\n\n'
         "from launch import LaunchDescription\n"
-        "from launch_ros.actions import Node\n\n\n"
+        "from launch_ros.actions import Node\n\n"
+        f"PARENT_FRAME = {parent!r}\n"
+        f"CHILD_FRAME = {child!r}\n\n\n"
         "def generate_launch_description():\n"
         "    return LaunchDescription([\n"
         "        Node(\n"
         '            package="tf2_ros",\n'
         '            executable="static_transform_publisher",\n'
-        f"            name={json.dumps(node)},\n"
+        f"            name={node!r},\n"
         "            arguments=[\n"
         f"{listed}"
         "            ],\n"
@@ -247,8 +271,9 @@ def rpy_from_matrix(R: npt.ArrayLike) -> Array:
 def urdf_joint(T: npt.ArrayLike, parent: str, child: str, name: str | None = None) -> str:
     """A fixed URDF joint placing link ``child`` at ``T = T_parent_child``; the name defaults to
     ``"<parent>_to_<child>"``."""
+    parent, child = _checked_frames(parent, child)
     t, R = _rigid(T)
-    name = name or f"{parent}_to_{child}"
+    name = check_frame_name(name or f"{parent}_to_{child}", "joint name")
     xyz, rpy = " ".join(_numbers(t)), " ".join(_numbers(rpy_from_matrix(R)))
     return (
         f'<joint name={quoteattr(name)} type="fixed">\n'
@@ -293,7 +318,7 @@ def easy_handeye_yaml(result: dict[str, Any], *, namespace: str | None = None) -
     published = "X" if eye_on_hand else "Y"
     t, R = _rigid(_matrix_of(result, published))
     w, qx, qy, qz = quat_from_matrix(R).tolist()
-    (effector, x_child), (base, y_child) = (_frames_of(result, k) for k in ("X", "Y"))
+    (effector, x_child), (base, y_child) = (_checked_frames(*_frames_of(result, k)) for k in "XY")
     tracking_base, marker = (x_child, y_child) if eye_on_hand else (y_child, x_child)
     suffix = "eye_on_hand" if eye_on_hand else "eye_on_base"
     document = {
@@ -326,4 +351,4 @@ def _frames_of(result: dict[str, Any], key: str) -> tuple[str, str]:
     """``(parent, child)`` of result[key], defaulting to the setup's frame names."""
     parent, child = _DEFAULT_FRAMES[result["setup"]][key]
     transform = result.get(key) or {}
-    return str(transform.get("parent", parent)), str(transform.get("child", child))
+    return transform.get("parent", parent), transform.get("child", child)

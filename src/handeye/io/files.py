@@ -18,11 +18,12 @@ from handeye.errors import InputError
 __all__ = ["atomic_write"]
 
 
-def atomic_write(path: str | os.PathLike[str], text: str) -> None:
+def atomic_write(path: str | os.PathLike[str], text: str, *, executable: bool = False) -> None:
     """Write ``text`` (UTF-8, ``\\n`` line ends) to ``path`` atomically.
 
     A new file gets the permissions the process's umask gives any new file; an existing file
-    keeps its permissions.
+    keeps its permissions. ``executable`` adds the execute bit wherever the read bit is set (as
+    ``chmod +x`` under the umask does).
 
     Raises
     ------
@@ -43,6 +44,9 @@ def atomic_write(path: str | os.PathLike[str], text: str) -> None:
             os.fsync(stream.fileno())
         if target.exists():
             os.chmod(temp, stat.S_IMODE(target.stat().st_mode))
+        if executable:
+            mode = stat.S_IMODE(os.stat(temp).st_mode)
+            os.chmod(temp, mode | ((mode & 0o444) >> 2))
         os.replace(temp, target)
     except BaseException as exc:
         Path(temp).unlink(missing_ok=True)
