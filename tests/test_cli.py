@@ -279,3 +279,40 @@ def test_help_has_examples(capsys):
             main([command, "--help"])
         assert info.value.code == 0
         assert "examples:" in capsys.readouterr().out
+
+
+def test_an_unforeseen_exception_is_one_line_with_its_own_exit_code(monkeypatch, capsys) -> None:
+    """The last-resort boundary: a bug is exit 3 with one line naming the command, not a
+    traceback and not exit 1 (which means a degenerate motion)."""
+    from handeye.cli import EXIT_CODES, simulate
+
+    def broken(args):
+        raise ZeroDivisionError("float division by zero")
+
+    monkeypatch.setattr(simulate, "run", broken)
+    assert main(["simulate", "-o", "unused"]) == 3
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert "internal error in 'handeye simulate': ZeroDivisionError" in err and "--debug" in err
+    assert set(EXIT_CODES) == {0, 1, 2, 3, 130}
+    with pytest.raises(ZeroDivisionError):
+        main(["simulate", "-o", "unused", "--debug"])  # --debug after the command works too
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["simulate", "-o", "x", "--seed", "-1"],
+        ["simulate", "-o", "x", "--noise", "nan,1,1,1"],
+        ["simulate", "-o", "x", "--noise", "1e300,1,1,1"],
+        ["simulate", "-o", "x", "--poses", "0"],
+    ],
+)
+def test_bad_numbers_are_usage_errors(argv, tmp_path, capsys) -> None:
+    argv = [a if a != "x" else str(tmp_path / "out") for a in argv]
+    with pytest.raises(SystemExit) as exc:
+        code = main(argv)
+        raise SystemExit(code)
+    assert exc.value.code == 2
+    assert not (tmp_path / "out").exists()
+    assert "Traceback" not in capsys.readouterr().err

@@ -514,7 +514,7 @@ BAD_FILES = [
     (
         "poses.json",
         '[{"translation": [0, "a", 0], "quaternion_wxyz": [1, 0, 0, 0]}]',
-        r"poses\.json poses\[0\]: 'translation' must be 3 numbers, got \[0, 'a', 0\]",
+        r"poses\.json poses\[0\]: 'translation'\[1\] is not a number: 'a'",
     ),
     (
         "poses.json",
@@ -764,3 +764,57 @@ def test_the_format_table_names_every_format_and_its_default_name_reads_back(fmt
     io.write_poses(path, d.T_base_gripper, stamps=stamps, format=fmt)
     back = io.read_poses(path)
     np.testing.assert_allclose(back.poses, d.T_base_gripper, atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("name", "text", "message"),
+    [
+        (
+            "bool.json",
+            '[{"translation": [true, 0, 0], "quaternion_wxyz": [1, 0, 0, 0]}]',
+            r"poses\[0\]: 'translation'\[0\] is not a number: True",
+        ),
+        (
+            "string.json",
+            '[{"translation": [0, 0, 0], "quaternion_wxyz": ["0.96", 0, 0, 0]}]',
+            r"'quaternion_wxyz'\[0\] is not a number: '0.96'",
+        ),
+        (
+            "matrix.json",
+            '[{"matrix": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, "0"], [0, 0, 0, 1]]}]',
+            r"'matrix'\[2\]\[3\] is not a number: '0'",
+        ),
+        (
+            "duplicate.json",
+            '[{"translation": [0, 0, 0], "translation": [1, 0, 0], '
+            '"quaternion_wxyz": [1, 0, 0, 0]}]',
+            "key 'translation' appears twice",
+        ),
+        ("deep.json", "[" * 100000 + "]" * 100000, "nested too deeply"),
+        (
+            "long.json",
+            '[{"translation": [%s, 0, 0], "quaternion_wxyz": [1, 0, 0, 0]}]' % ("9" * 5000),
+            "an integer of 5000 digits",
+        ),
+        (
+            "duplicate.yaml",
+            "- translation: [0, 0, 0]\n  translation: [1, 0, 0]\n  quaternion_wxyz: [1, 0, 0, 0]\n",
+            "line 2: key 'translation' appears twice",
+        ),
+        (
+            "yes.yaml",
+            "- translation: [yes, 0, 0]\n  quaternion_wxyz: [1, 0, 0, 0]\n",
+            r"'translation'\[0\] is not a number: True",
+        ),
+        ("deep.yaml", "[" * 100000 + "]" * 100000, "not valid YAML|nested too deeply"),
+    ],
+)
+def test_json_and_yaml_numbers_are_numbers_and_keys_unique(name, text, message, tmp_path):
+    """No silent coercion (``true`` read as 1, ``"0.96"`` as a number), no last-key-wins, and a
+    hostile document (nested 100000 deep, a 5000-digit integer) is a one-line error."""
+    if name.endswith(".yaml"):
+        pytest.importorskip("yaml")
+    path = tmp_path / name
+    path.write_text(text)
+    with pytest.raises(InputError, match=message):
+        read_poses(path)

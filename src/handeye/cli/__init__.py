@@ -1,9 +1,11 @@
 """Layer 7: the ``handeye`` command line.
 
 One parser, one module per command (``calibrate``, ``check``, ``detect``, ``simulate``,
-``convert``, ``demo``), each with ``add_parser`` and ``run(args)``. Known errors are caught at one
-boundary and printed as one line, ``handeye: error: ...``, with exit code 2 (bad usage or bad
-input) or 1 (calibration failed: degenerate motion); ``--debug`` shows the traceback instead.
+``convert``, ``demo``), each with ``add_parser`` and ``run(args)``. Errors are caught at one
+boundary and printed as one line, with the exit codes of :data:`EXIT_CODES`: a known error as
+``handeye: error: ...`` (2 bad usage or bad input, 1 calibration failed: degenerate motion), any
+other exception as an internal error (3) naming the command; ``--debug`` (before or after the
+command) shows the traceback instead.
 """
 
 from __future__ import annotations
@@ -14,7 +16,16 @@ from collections.abc import Sequence
 
 from handeye.errors import DegenerateMotionError, HandEyeError
 
-__all__ = ["build_parser", "main"]
+__all__ = ["EXIT_CODES", "build_parser", "main"]
+
+#: What each exit code means (docs/cli.md).
+EXIT_CODES = {
+    0: "success",
+    1: "calibration failed (the motions cannot determine X)",
+    2: "bad usage or bad input",
+    3: "internal error (a bug: please report it with the --debug traceback)",
+    130: "interrupted",
+}
 
 DESCRIPTION = """\
 Robot hand-eye calibration: the transform between a robot's gripper and a camera (AX = XB), and
@@ -39,6 +50,10 @@ def build_parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for module in (calibrate, detect, check, simulate, convert, demo):
         module.add_parser(commands)
+    for sub in commands.choices.values():  # --debug after the command too
+        sub.add_argument(
+            "--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS
+        )
     return parser
 
 
@@ -56,6 +71,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("handeye: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # the last resort: a bug, said in one line
+        if args.debug:
+            raise
+        print(
+            f"handeye: internal error in 'handeye {args.command}': {type(exc).__name__}: {exc} "
+            "(a bug: rerun with --debug for the traceback and please report it)",
+            file=sys.stderr,
+        )
+        return 3
 
 
 if __name__ == "__main__":  # pragma: no cover

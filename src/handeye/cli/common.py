@@ -25,6 +25,9 @@ __all__ = [
     "check_output_name",
     "frames_from",
     "noise_from",
+    "noise_levels",
+    "nonnegative_int",
+    "positive_int",
     "progress",
     "read_inputs",
     "write_outputs",
@@ -200,21 +203,62 @@ def frames_from(text: str | None, setup: str) -> Frames:
     return Frames(*(check_frame_name(name, "--frames") for name in names))
 
 
+#: Largest noise level a command accepts (1 sigma per axis): degrees, millimetres. Beyond these no
+#: pose carries information and the numbers only overflow.
+MAX_NOISE_DEG, MAX_NOISE_MM = 90.0, 1e5
+
+
+def noise_levels(text: str, option: str = "--noise", *, zero: bool = False) -> list[float]:
+    """``ROBOT_DEG,ROBOT_MM,CAMERA_DEG,CAMERA_MM``: four finite numbers, positive (or zero when
+    ``zero``), at most ``MAX_NOISE_DEG`` and ``MAX_NOISE_MM``."""
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    expected = "non-negative" if zero else "positive"
+    if len(values) != 4:
+        raise InputError(
+            f"{option}: expected four numbers ROBOT_DEG,ROBOT_MM,CAMERA_DEG,CAMERA_MM "
+            f"({expected}), got {text!r}"
+        )
+    limits = (MAX_NOISE_DEG, MAX_NOISE_MM, MAX_NOISE_DEG, MAX_NOISE_MM)
+    units = ("deg", "mm", "deg", "mm")
+    for value, limit, unit in zip(values, limits, units, strict=True):
+        low = value >= 0 if zero else value > 0
+        if not (np.isfinite(value) and low and value <= limit):
+            raise InputError(
+                f"{option}: {value!r} {unit} is not a {expected} noise level of at most "
+                f"{limit:g} {unit} (in {text!r})"
+            )
+    return values
+
+
 def noise_from(text: str | None) -> Any:
     """``--noise ROBOT_DEG,ROBOT_MM,CAMERA_DEG,CAMERA_MM`` (1 sigma per axis), or None."""
     if not text:
         return None
     from handeye.estimation.model import NoiseModel
 
+    return NoiseModel.from_degrees_mm(*noise_levels(text)).checked()
+
+
+def nonnegative_int(text: str) -> int:
+    """An argparse type: an integer >= 0 (a seed, a count that may be zero)."""
     try:
-        values = [float(v) for v in text.split(",")]
+        value = int(text)
     except ValueError:
-        values = []
-    if len(values) != 4:
-        raise InputError(
-            f"--noise: expected four numbers ROBOT_DEG,ROBOT_MM,CAMERA_DEG,CAMERA_MM, got {text!r}"
-        )
-    return NoiseModel.from_degrees_mm(*values).checked()
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
+    return value
+
+
+def positive_int(text: str) -> int:
+    """An argparse type: an integer >= 1 (a number of poses, of workers)."""
+    value = nonnegative_int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value}")
+    return value
 
 
 def parse_exports(items: Sequence[str] | None) -> list[tuple[str, str | None, Path]]:

@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from handeye.cli.common import noise_levels, nonnegative_int, positive_int
 from handeye.errors import InputError
 from handeye.io.formats import DEFAULT_SUFFIX, FORMATS
 
@@ -27,7 +28,7 @@ def add_parser(commands: Any) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="folder to write into")
-    p.add_argument("--poses", type=int, default=20, help="number of poses (default 20)")
+    p.add_argument("--poses", type=positive_int, default=20, help="number of poses (default 20)")
     p.add_argument("--setup", choices=("eye-in-hand", "eye-to-hand"), default="eye-in-hand")
     p.add_argument("--format", choices=FORMATS, default="csv", help="pose file format")
     p.add_argument(
@@ -45,7 +46,7 @@ def add_parser(commands: Any) -> None:
     )
     p.add_argument("--units", choices=("m", "mm"), default="m", help="translation units to write")
     p.add_argument("--stamps", action="store_true", help="write stamps (always for tum)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=nonnegative_int, default=0)
     p.set_defaults(run=run)
 
 
@@ -55,12 +56,7 @@ def run(args: argparse.Namespace) -> int:
     from handeye import io
     from handeye.sim import Noise, simulate
 
-    try:
-        levels = [float(v) for v in args.noise.split(",")]
-    except ValueError:
-        levels = []
-    if len(levels) != 4 or any(v < 0 for v in levels):
-        raise InputError(f"--noise: expected four non-negative numbers, got {args.noise!r}")
+    levels = noise_levels(args.noise, zero=True)
     if not 0.0 <= args.outliers < 1.0:
         raise InputError(f"--outliers: expected a fraction in [0, 1), got {args.outliers}")
     data = simulate(

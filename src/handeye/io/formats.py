@@ -505,26 +505,81 @@ def _csv_columns(names: list[str], source: str, line: int) -> tuple[list[int], _
 # json / yaml ----------------------------------------------------------------------------------
 
 
+#: Longest integer literal read from a json file (a longer one is no pose coordinate).
+MAX_INTEGER_DIGITS = 50
+
+
 def _read_json(text: str, source: str) -> tuple[_Table, _Layout]:
+    """Strict JSON: a duplicate key or an integer of more than ``MAX_INTEGER_DIGITS`` digits is
+    an error, and so is nesting deeper than Python's parser goes."""
     try:
-        document = json.loads(text)
+        document = json.loads(
+            text, object_pairs_hook=_unique_keys(source), parse_int=_bounded_int(source)
+        )
     except json.JSONDecodeError as exc:
         raise InputError(
             f"{source} line {exc.lineno}: not valid JSON: {exc.msg} (column {exc.colno})"
         ) from None
+    except RecursionError:
+        raise InputError(f"{source}: not a pose file: nested too deeply") from None
     return _table_from_document(document, source)
 
 
+def _unique_keys(source: str) -> Callable[[list[tuple[str, Any]]], dict[str, Any]]:
+    def build(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for key, value in pairs:
+            if key in out:
+                raise InputError(f"{source}: key {key!r} appears twice in one object")
+            out[key] = value
+        return out
+
+    return build
+
+
+def _bounded_int(source: str) -> Callable[[str], int]:
+    def parse(text: str) -> int:
+        if len(text.lstrip("-")) > MAX_INTEGER_DIGITS:
+            raise InputError(
+                f"{source}: an integer of {len(text.lstrip('-'))} digits is no coordinate "
+                f"(at most {MAX_INTEGER_DIGITS})"
+            )
+        return int(text)
+
+    return parse
+
+
 def _read_yaml(text: str, source: str) -> tuple[_Table, _Layout]:
+    """YAML by the safe loader, with duplicate keys an error."""
     yaml = require_yaml(f"reading {source}")
-    try:  # the safe loader, in C (libyaml) when PyYAML has it
-        document = yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
+    try:
+        document = yaml.load(text, Loader=_strict_yaml_loader(yaml, source))
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" line {mark.line + 1}" if mark is not None else ""
         problem = getattr(exc, "problem", None) or str(exc)
         raise InputError(f"{source}{where}: not valid YAML: {problem}") from None
+    except RecursionError:
+        raise InputError(f"{source}: not a pose file: nested too deeply") from None
     return _table_from_document(document, source)
+
+
+def _strict_yaml_loader(yaml: Any, source: str) -> Any:
+    """The safe loader (libyaml's when PyYAML has it) refusing a key given twice in a mapping."""
+    base = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+    class StrictLoader(base):  # type: ignore[misc, valid-type]
+        def construct_mapping(self, node: Any, deep: bool = False) -> Any:
+            seen = set()
+            for key_node, _ in node.value:
+                key = self.construct_object(key_node, deep=deep)
+                if key in seen:
+                    line = key_node.start_mark.line + 1
+                    raise InputError(f"{source} line {line}: key {key!r} appears twice")
+                seen.add(key)
+            return super().construct_mapping(node, deep=deep)
+
+    return StrictLoader
 
 
 _DOCUMENT_FORMS = {
@@ -593,14 +648,20 @@ def _document_number(value: Any, where: str) -> float:
 
 
 def _document_array(value: Any, shape: tuple[int, ...], what: str) -> list[float]:
+    """The numbers of a nested list of ``shape``; a boolean or a string is not a number."""
     try:
-        array = np.array(value, dtype=np.float64)
+        array = np.array(value, dtype=object)
     except (TypeError, ValueError):
         array = None
     if array is None or array.shape != shape:
         size = " x ".join(map(str, shape))
         raise InputError(f"{what} must be {size} numbers, got {value!r}")
-    return array.ravel().tolist()
+    for index in np.ndindex(*shape):
+        item = array[index]
+        if isinstance(item, bool) or not isinstance(item, (int, float)):
+            where = "".join(f"[{k}]" for k in index)
+            raise InputError(f"{what}{where} is not a number: {item!r}")
+    return [float(v) for v in array.ravel()]
 
 
 _READERS: dict[str, Callable[[str, str], tuple[_Table, _Layout]]] = {
