@@ -4,6 +4,7 @@ levels, writing results and exports, and a progress line for long work on a term
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -23,6 +24,7 @@ __all__ = [
     "Inputs",
     "add_input_arguments",
     "check_output_name",
+    "check_outputs",
     "frames_from",
     "noise_from",
     "noise_levels",
@@ -283,6 +285,51 @@ def check_output_name(path: str | None) -> None:
         raise InputError(f"-o {path}: the result is written as .json or .yaml; name it so")
 
 
+def check_outputs(
+    outputs: Sequence[tuple[str, str | os.PathLike[str] | None]],
+    inputs: Sequence[str | os.PathLike[str] | None],
+) -> None:
+    """Check every output before any work: ``outputs`` are ``(option, path)`` (None: not asked
+    for), ``inputs`` the files and folders read. An output must not be an input or another
+    output (same resolved path, or the same file through a link), must not be a folder, and its
+    folder must exist or be creatable (the one rule of every command: missing folders of an
+    output are created when it is written).
+
+    Raises
+    ------
+    InputError
+        Naming the option, the path and what is wrong.
+    """
+    read = {_identity(Path(p)): os.fspath(p) for p in inputs if p is not None}
+    seen: dict[tuple[object, ...], str] = {}
+    for option, path in outputs:
+        if path is None:
+            continue
+        target = Path(path)
+        key = _identity(target)
+        if key in read:
+            raise InputError(f"{option} {path}: is an input ({read[key]}); name another file")
+        if key in seen:
+            raise InputError(f"{option} {path}: written twice (also {seen[key]}); one file each")
+        seen[key] = f"{option} {path}"
+        if target.is_dir():
+            raise InputError(f"{option} {path}: is a folder; name a file")
+        folder = next(
+            p for p in (target.parent, *target.parent.parents) if p.exists() or p == p.parent
+        )
+        if not folder.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
+            raise InputError(f"{option} {path}: cannot write in {folder} (not a writable folder)")
+
+
+def _identity(path: Path) -> tuple[object, ...]:
+    """What makes two names the same file: device and inode when it exists, else the path."""
+    try:
+        info = path.stat()
+    except OSError:
+        return ("path", os.path.normcase(os.path.abspath(path)))
+    return ("inode", info.st_dev, info.st_ino)
+
+
 def write_outputs(
     result: dict[str, Any],
     calibration: Any,
@@ -292,22 +339,24 @@ def write_outputs(
     exports: list[tuple[str, str | None, Path]],
     images: list[dict[str, Any]] | None = None,
 ) -> list[str]:
-    """Write the result file, the report and the exports (each atomically); the paths written."""
+    """Write the result file, the report and the exports as one transaction (every file or
+    none: :func:`handeye.io.files.write_files`); the paths written. Missing folders of an output
+    are created first."""
     from handeye import io
 
-    written = []
+    files: list[tuple[str, str, bool]] = []
     if output:
-        io.write_result(output, result)
-        written.append(output)
+        files.append((output, io.result_text(output, result), False))
     for kind, which, path in exports:
-        io.atomic_write(path, _export_text(kind, which, result), executable=kind == "ros2-command")
-        written.append(str(path))
+        files.append((str(path), _export_text(kind, which, result), kind == "ros2-command"))
     if report:
-        from handeye.report import write_report
+        from handeye.report import render_report
 
-        write_report(report, calibration, images=images)
-        written.append(report)
-    return written
+        files.append((report, render_report(calibration, images=images), False))
+    for name, _, _ in files:
+        Path(name).parent.mkdir(parents=True, exist_ok=True)
+    io.write_files(files)
+    return [name for name, _, _ in files]
 
 
 def _export_text(kind: str, which: str | None, result: dict[str, Any]) -> str:

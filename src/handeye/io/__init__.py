@@ -8,15 +8,15 @@ imported by ``import handeye``: use ``from handeye import io`` (or ``handeye.io.
 - :mod:`handeye.io.matching`: :func:`match_poses` pairs robot and camera poses by order or stamp.
 - :mod:`handeye.io.exports`: a calibration as JSON/YAML, a ROS 2 static transform, a URDF joint,
   an easy_handeye file.
-- :mod:`handeye.io.files`: :func:`atomic_write`, never a half-written file.
+- :mod:`handeye.io.files`: :func:`atomic_write`, never a half-written file, and
+  :func:`write_files`, a set of files written as one transaction.
 - :mod:`handeye.io.bags`: :func:`read_bag_poses` from ROS 1 and ROS 2 bags (needs ``rosbags``;
   imported on first use).
 """
 
-from typing import Any
-
 from handeye.io.exports import (
     easy_handeye_yaml,
+    result_text,
     ros2_launch_snippet,
     ros2_static_transform_command,
     ros2_static_transform_script,
@@ -26,7 +26,7 @@ from handeye.io.exports import (
     urdf_joint,
     write_result,
 )
-from handeye.io.files import atomic_write
+from handeye.io.files import atomic_write, write_files
 from handeye.io.formats import (
     DEFAULT_SUFFIX,
     FORMATS,
@@ -56,6 +56,7 @@ __all__ = [
     "pose_format",
     "read_bag_poses",
     "read_poses",
+    "result_text",
     "ros2_launch_snippet",
     "ros2_static_transform_command",
     "ros2_static_transform_script",
@@ -63,6 +64,7 @@ __all__ = [
     "to_json",
     "to_yaml",
     "urdf_joint",
+    "write_files",
     "write_poses",
     "write_result",
 ]
@@ -71,7 +73,7 @@ __all__ = [
 _BAGS = ("BagPoses", "parse_frame_pair", "read_bag_poses")
 
 
-def __getattr__(name: str) -> Any:
+def __getattr__(name: str) -> object:
     """The bag readers, imported on first use (``rosbags`` is an optional dependency)."""
     if name in _BAGS:
         from handeye.io import bags

@@ -104,14 +104,20 @@ def to_yaml(result: dict[str, Any]) -> str:
     return text
 
 
-def write_result(path: str | os.PathLike[str], result: dict[str, Any]) -> None:
-    """Write the result atomically as JSON (``.json``) or YAML (``.yaml``, ``.yml``)."""
+def result_text(path: str | os.PathLike[str], result: dict[str, Any]) -> str:
+    """The result as the text its file name asks for: JSON (``.json``) or YAML (``.yaml``,
+    ``.yml``)."""
     suffix = Path(path).suffix.lower()
     if suffix not in (".json", ".yaml", ".yml"):
         raise InputError(
             f"cannot tell the result format from {os.fspath(path)!r}: use .json or .yaml"
         )
-    atomic_write(path, to_json(result) if suffix == ".json" else to_yaml(result))
+    return to_json(result) if suffix == ".json" else to_yaml(result)
+
+
+def write_result(path: str | os.PathLike[str], result: dict[str, Any]) -> None:
+    """Write the result atomically as JSON (``.json``) or YAML (``.yaml``, ``.yml``)."""
+    atomic_write(path, result_text(path, result))
 
 
 def _contract(result: dict[str, Any]) -> dict[str, Any]:
