@@ -203,6 +203,24 @@ def test_convert_round_trip(tmp_path, capsys):
     np.testing.assert_allclose(back.stamps, original.stamps)
 
 
+def test_convert_adds_and_drops_stamps_and_writes_txt_as_mat4(tmp_path, capsys):
+    run(capsys, "simulate", "-o", tmp_path, "--poses", 5)
+    csv, tum, txt = tmp_path / "robot.csv", tmp_path / "robot.tum", tmp_path / "robot.txt"
+    code, _, err = run(capsys, "convert", csv, tum)
+    assert code == 2 and "--add-stamps" in err and not tum.exists()
+    assert run(capsys, "convert", csv, tum, "--add-stamps", "10,0.5")[0] == 0
+    np.testing.assert_allclose(io.read_poses(tum).stamps, 10.0 + 0.5 * np.arange(5))
+    code, _, err = run(capsys, "convert", tum, txt)
+    assert code == 2 and "--drop-stamps" in err and not txt.exists()
+    assert run(capsys, "convert", tum, txt, "--drop-stamps")[0] == 0
+    assert len(txt.read_text().split("\n")[0].split()) == 16  # one 4x4 per line: mat4
+    np.testing.assert_allclose(io.read_poses(txt).poses, io.read_poses(csv).poses, atol=1e-12)
+    for bad in ("0,0", "x", "1,nan"):
+        assert run(capsys, "convert", csv, tmp_path / "b.tum", "--add-stamps", bad)[0] == 2
+    code, _, err = run(capsys, "convert", csv, csv)
+    assert code == 2 and "is an input" in err
+
+
 BAD_CASES = {
     "missing column": ("x,y,z,qw,qx,qy\n1,2,3,1,0,0\n", "missing column"),
     "not a number": ("x,y,z,qw,qx,qy,qz\n0,0,0,1,0,0,0\n0,0,abc,1,0,0,0\n", "line 3"),

@@ -661,8 +661,8 @@ def test_writer_checks_the_poses(tmp_path):
     T[2, :3, :3] = T[2, :3, :3] @ np.diag([1.0, 1.0, -1.0])
     with pytest.raises(InputError, match=r"poses\[2\]: rotation part has determinant -1"):
         write_poses(tmp_path / "p.csv", T)
-    with pytest.raises(InputError, match=r"cannot tell a pose format from the name '.*p\.txt'"):
-        write_poses(tmp_path / "p.txt", some_poses(2))
+    with pytest.raises(InputError, match=r"cannot tell a pose format from the name '.*p\.dat'"):
+        write_poses(tmp_path / "p.dat", some_poses(2))
     assert list(tmp_path.iterdir()) == []
 
 

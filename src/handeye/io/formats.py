@@ -65,9 +65,9 @@ UNITS = {"m": 1.0, "mm": 1e-3}
 #: Largest ``| |q| - 1 |`` or ``max |R^T R - I|`` repaired (with a warning); beyond it is an error.
 REPAIR_ATOL = 1e-3
 
-#: The one table of pose formats and file names: the suffix each format is written with, and
-#: the suffixes read as it (a ``.txt`` name says no format: it is sniffed when read, and a
-#: writer must name the format).
+#: The one table of pose formats and file names: the suffixes read and written as each format (a
+#: ``.txt`` name says no format: it is sniffed when read, and written as ``mat4``, whose
+#: :data:`DEFAULT_SUFFIX` it is).
 SUFFIXES = {
     "csv": (".csv",),
     "tum": (".tum",),
@@ -79,6 +79,8 @@ SUFFIXES = {
 #: ``.txt`` in MATLAB toolboxes; the format is then named, not implied).
 DEFAULT_SUFFIX = {"csv": ".csv", "tum": ".tum", "mat4": ".txt", "json": ".json", "yaml": ".yaml"}
 _FORMAT_OF_SUFFIX = {suffix: fmt for fmt, names in SUFFIXES.items() for suffix in names}
+#: A name that says no format when read (sniffed) is written in the format whose default it is.
+_WRITTEN_AS = {".txt": "mat4"}
 _STAMP_NAMES = ("stamp", "time", "timestamp", "t")
 _TRANSLATION = ("x", "y", "z")
 _QUATERNION = ("qw", "qx", "qy", "qz")
@@ -805,7 +807,7 @@ def pose_format(path: str | os.PathLike[str], format: str | None = None) -> str:
     """The format a pose file of this name is written in: ``format``, else its extension's; an
     :class:`InputError` if neither says one (check output names before any work is done)."""
     source = os.fspath(path)
-    fmt = format or _format_from_name(source)
+    fmt = format or _format_from_name(source) or _WRITTEN_AS.get(Path(source).suffix.lower())
     if fmt is None:
         raise InputError(
             f"cannot tell a pose format from the name {source!r}: name a format "
@@ -826,7 +828,8 @@ def write_poses(
 ) -> None:
     """Write poses to ``path`` atomically, in the format its extension names (or ``format``).
 
-    Parameters are those of :func:`format_poses`. A ``.txt`` name says no format: give one.
+    Parameters are those of :func:`format_poses`. A ``.txt`` name is written as ``mat4`` (its
+    :data:`DEFAULT_SUFFIX`); give ``format`` for another (a TUM ``.txt``).
     """
     fmt = pose_format(path, format)
     text = format_poses(
@@ -902,11 +905,14 @@ def _check_stamps(stamps: npt.ArrayLike | None, n: int, format: str) -> Array | 
         if format == "tum":
             raise InputError(
                 "the tum format needs stamps (its first column) and these poses have none: "
-                "write csv, mat4, json or yaml"
+                "write csv, mat4, json or yaml, or give stamps (handeye convert --add-stamps)"
             )
         return None
     if format == "mat4":
-        raise InputError("mat4 has no place for stamps; write csv, tum, json or yaml")
+        raise InputError(
+            "mat4 has no place for stamps; write csv, tum, json or yaml, or leave them out "
+            "(handeye convert --drop-stamps)"
+        )
     s = np.asarray(stamps, dtype=np.float64)
     if s.shape != (n,):
         raise InputError(f"stamps must have shape ({n},) like the poses; got {s.shape}")
