@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 import handeye
+from handeye.estimation import engine as E
 from handeye.estimation import likelihood as L
 from handeye.estimation.model import NoiseModel
 from handeye.geometry import rotvec_from_matrix
@@ -13,6 +14,12 @@ from helpers import assert_transforms_close
 
 SETUPS = ["eye-in-hand", "eye-to-hand"]
 TYPICAL = NoiseModel.from_degrees_mm(0.05, 0.5, 0.1, 1.0)
+
+
+def retract(X, Y, G, dg, dl):
+    """X, Y and the gripper poses moved by the engine's retractions."""
+    state = E.retract(L.PoseProblem.blocks, E.State((X, Y), G), dg, dl)
+    return (*state.globals, state.local)
 
 
 def tangent_error(T_est, T_true):
@@ -24,9 +31,7 @@ def tangent_error(T_est, T_true):
 @pytest.mark.parametrize("setup", SETUPS)
 def test_jacobians_match_finite_differences(setup):
     d = simulate(5, setup=setup, rng=3)
-    X, Y, G = L._retract(
-        d.X, d.Y, d.T_base_gripper.copy(), np.full(12, 1e-3), np.full((5, 6), 1e-3)
-    )
+    X, Y, G = retract(d.X, d.Y, d.T_base_gripper.copy(), np.full(12, 1e-3), np.full((5, 6), 1e-3))
     res = L._residuals(d.T_base_gripper, d.T_cam_target, G, X, Y, setup)
     r = L.pose_residuals_whitened(res, TYPICAL)
     Jg, Jl = L._jacobians(res, G, X, Y, setup, TYPICAL)
@@ -34,7 +39,7 @@ def test_jacobians_match_finite_differences(setup):
     for k in range(12):
         dg = np.zeros(12)
         dg[k] = h
-        X2, Y2, G2 = L._retract(X, Y, G, dg, np.zeros((5, 6)))
+        X2, Y2, G2 = retract(X, Y, G, dg, np.zeros((5, 6)))
         r2 = L.pose_residuals_whitened(
             L._residuals(d.T_base_gripper, d.T_cam_target, G2, X2, Y2, setup), TYPICAL
         )
@@ -42,7 +47,7 @@ def test_jacobians_match_finite_differences(setup):
     for k in range(6):
         dl = np.zeros((5, 6))
         dl[:, k] = h
-        X2, Y2, G2 = L._retract(X, Y, G, np.zeros(12), dl)
+        X2, Y2, G2 = retract(X, Y, G, np.zeros(12), dl)
         r2 = L.pose_residuals_whitened(
             L._residuals(d.T_base_gripper, d.T_cam_target, G2, X2, Y2, setup), TYPICAL
         )
@@ -52,7 +57,7 @@ def test_jacobians_match_finite_differences(setup):
 def test_schur_step_equals_the_dense_least_squares_step():
     n = 6
     d = simulate(n, rng=1)
-    X, Y, G = L._retract(d.X, d.Y, d.T_base_gripper.copy(), np.full(12, 1e-3), np.zeros((n, 6)))
+    X, Y, G = retract(d.X, d.Y, d.T_base_gripper.copy(), np.full(12, 1e-3), np.zeros((n, 6)))
     res = L._residuals(d.T_base_gripper, d.T_cam_target, G, X, Y, "eye-in-hand")
     r = L.pose_residuals_whitened(res, TYPICAL)
     Jg, Jl = L._jacobians(res, G, X, Y, "eye-in-hand", TYPICAL)
@@ -61,23 +66,21 @@ def test_schur_step_equals_the_dense_least_squares_step():
         J[12 * i : 12 * i + 12, :12] = Jg[i]
         J[12 * i : 12 * i + 12, 12 + 6 * i : 18 + 6 * i] = Jl[i]
     dense = np.linalg.lstsq(J, -r.reshape(-1), rcond=None)[0]
-    normal = L._schur(Jg, Jl, r, np.ones(n), 0.0)
-    dg, _, _ = L.solve_reduced(normal.S, normal.rhs)
-    dl = -np.einsum(
-        "nij,nj->ni", normal.Hll_inv, normal.bl + np.einsum("nji,j->ni", normal.Hgl, dg)
-    )
+    normal = E.normal_equations(E.Linearization(Jg, Jl), E.Evaluation(r), np.ones(n), 0.0)
+    dg, _, _ = E.solve_reduced(normal.S, normal.rhs)
+    dl = normal.back_substitute(dg)
     np.testing.assert_allclose(dg, dense[:12], atol=1e-12)
     np.testing.assert_allclose(dl, dense[12:].reshape(n, 6), atol=1e-12)
     # and the Schur complement's inverse is the marginal covariance of the global parameters
     np.testing.assert_allclose(
-        L.covariance_of(normal.S), np.linalg.inv(J.T @ J)[:12, :12], rtol=1e-8, atol=1e-16
+        E.covariance_of(normal.S), np.linalg.inv(J.T @ J)[:12, :12], rtol=1e-8, atol=1e-16
     )
 
 
 @pytest.mark.parametrize("setup", SETUPS)
 def test_noise_free_data_is_recovered_exactly_from_a_poor_start(setup):
     d = simulate(10, setup=setup, rng=4, noise=Noise.none())
-    X0, Y0, _ = L._retract(d.X, d.Y, d.T_base_gripper, np.full(12, 2e-2), np.zeros((10, 6)))
+    X0, Y0, _ = retract(d.X, d.Y, d.T_base_gripper, np.full(12, 2e-2), np.zeros((10, 6)))
     fit = L.fit_maximum_likelihood(
         d.T_base_gripper, d.T_cam_target, X0, Y0, setup=setup, noise=TYPICAL
     )

@@ -19,8 +19,10 @@ frame: gripper for X, base for Y), ``G_i <- (R_G exp([e_i]), t_G + f_i)``. The J
 analytic and block-arrow shaped: 12 global columns (a, b, c, d) and 6 local columns (e_i, f_i)
 per pose.
 
-Solver. Levenberg-Marquardt on the normal equations with the local blocks eliminated by the Schur
-complement, ``S = H_gg - sum_i H_gl,i H_ll,i^-1 H_lg,i`` (12 x 12): each iteration costs O(n)
+Solver. A problem (:class:`PoseProblem`) on the least-squares engine of
+:mod:`handeye.estimation.engine`: two global SE(3) blocks (X, Y), one local SE(3) block per pose
+(G_i), one residual row of 12 per pose; Levenberg-Marquardt with the local blocks eliminated by the
+Schur complement, ``S = H_gg - sum_i H_gl,i H_ll,i^-1 H_lg,i`` (12 x 12): each iteration costs O(n)
 batched 6x6 solves. At the optimum ``S^-1`` is the covariance of (X, Y) with the true poses
 marginalised (the Cramer-Rao bound evaluated at the estimate).
 
@@ -35,14 +37,29 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from handeye.errors import InputError
+from handeye.estimation.engine import (
+    LOSSES,
+    NULL_RTOL,
+    Evaluation,
+    Linearization,
+    RobustLoss,
+    SE3Block,
+    State,
+    covariance_of,
+    least_squares,
+    normal_equations,
+    solve_reduced,
+)
 from handeye.estimation.model import NoiseModel
-from handeye.geometry import matrix_from_rotvec, rotvec_from_matrix, skew, transform_from
+from handeye.geometry import rotvec_from_matrix, skew, transform_from
 
 __all__ = [
     "LOSSES",
+    "NULL_RTOL",
     "Fit",
+    "PoseProblem",
     "Residuals12",
+    "chain_prediction",
     "chain_residual_model",
     "cramer_rao_bound",
     "fit_maximum_likelihood",
@@ -51,8 +68,6 @@ __all__ = [
 ]
 
 Array = NDArray[np.float64]
-
-LOSSES = ("none", "huber", "cauchy")
 
 
 @dataclass(frozen=True)
@@ -131,7 +146,7 @@ def inverse_left_jacobian(phi: Array) -> Array:
     return np.eye(3) - 0.5 * P + coef[:, None, None] * (P @ P)
 
 
-def _predicted(G: Array, X: Array, Y: Array, setup: str) -> Array:
+def chain_prediction(G: Array, X: Array, Y: Array, setup: str) -> Array:
     """Predicted ``T_cam_target`` (n, 4, 4) through the chain."""
     RX, tX, RY, tY = X[:3, :3], X[:3, 3], Y[:3, :3], Y[:3, 3]
     RG, tG = G[:, :3, :3], G[:, :3, 3]
@@ -147,7 +162,7 @@ def _predicted(G: Array, X: Array, Y: Array, setup: str) -> Array:
 
 
 def _residuals(Gt: Array, Ct: Array, G: Array, X: Array, Y: Array, setup: str) -> Residuals12:
-    P = _predicted(G, X, Y, setup)
+    P = chain_prediction(G, X, Y, setup)
     RGt = np.swapaxes(G[:, :3, :3], -1, -2)
     RPt = np.swapaxes(P[:, :3, :3], -1, -2)
     return Residuals12(
@@ -265,104 +280,32 @@ def chain_residual_model(
     return eps, -Jl[:, 6:, 0:3], -Jl[:, 6:, 3:6], Jg[:, 6:, :]
 
 
-def _retract(X: Array, Y: Array, G: Array, dg: Array, dl: Array) -> tuple[Array, Array, Array]:
-    X2 = transform_from(matrix_from_rotvec(dg[0:3]) @ X[:3, :3], X[:3, 3] + dg[3:6])
-    Y2 = transform_from(matrix_from_rotvec(dg[6:9]) @ Y[:3, :3], Y[:3, 3] + dg[9:12])
-    G2 = transform_from(G[:, :3, :3] @ matrix_from_rotvec(dl[:, 0:3]), G[:, :3, 3] + dl[:, 3:6])
-    return X2, Y2, G2
+class PoseProblem:
+    """The absolute-pose likelihood as an engine problem: global blocks X and Y (left SE(3)), local
+    blocks the true gripper poses, one row of 12 whitened residuals per pose, no priors (the robot
+    residuals are in the row, under the robust loss with the camera's)."""
 
+    blocks = (SE3Block(), SE3Block())
 
-def _robust_weights(s2: Array, loss: str, scale: float) -> Array:
-    """IRLS weights ``rho'(s^2)`` of each pose's squared whitened residual (k = scale^2 * dof)."""
-    if loss == "none":
-        return np.ones_like(s2)
-    k2 = scale**2 * 12.0
-    if loss == "huber":
-        return np.where(s2 <= k2, 1.0, np.sqrt(k2 / np.maximum(s2, 1e-300)))
-    return 1.0 / (1.0 + s2 / k2)  # cauchy
+    def __init__(
+        self, Gt: Array, Ct: Array, setup: str, noise: NoiseModel, loss: RobustLoss
+    ) -> None:
+        self.Gt, self.Ct, self.setup, self.noise, self.loss = Gt, Ct, setup, noise, loss
 
+    def evaluate(self, state: State) -> Evaluation:
+        X, Y = state.globals
+        res = _residuals(self.Gt, self.Ct, state.local, X, Y, self.setup)
+        return Evaluation(pose_residuals_whitened(res, self.noise), extra=res)
 
-def _robust_cost(s2: Array, loss: str, scale: float) -> float:
-    if loss == "none":
-        return 0.5 * float(np.sum(s2))
-    k2 = scale**2 * 12.0
-    if loss == "huber":
-        return 0.5 * float(np.sum(np.where(s2 <= k2, s2, 2.0 * np.sqrt(k2 * s2) - k2)))
-    return 0.5 * float(np.sum(k2 * np.log1p(s2 / k2)))
+    def linearize(self, state: State, evaluation: Evaluation) -> Linearization:
+        X, Y = state.globals
+        Jg, Jl = _jacobians(evaluation.extra, state.local, X, Y, self.setup, self.noise)
+        return Linearization(Jg, Jl)
 
-
-@dataclass
-class _Normal:
-    S: Array
-    rhs: Array
-    Hll_inv: Array
-    Hgl: Array
-    bl: Array
-
-
-def _schur(Jg: Array, Jl: Array, r: Array, w: Array, damping: float) -> _Normal:
-    """Reduced normal equations with per-pose weights ``w`` and LM damping ``damping``."""
-    wJgT = np.swapaxes(Jg * w[:, None, None], -1, -2)  # (n, 12, 12)
-    wJlT = np.swapaxes(Jl * w[:, None, None], -1, -2)  # (n, 6, 12)
-    Hgg = wJgT.transpose(1, 0, 2).reshape(12, -1) @ Jg.reshape(-1, 12)
-    Hgl = wJgT @ Jl  # (n, 12, 6)
-    Hll = wJlT @ Jl  # (n, 6, 6)
-    bg = wJgT.transpose(1, 0, 2).reshape(12, -1) @ r.reshape(-1)
-    bl = (wJlT @ r[:, :, None])[:, :, 0]
-    if damping > 0:
-        Hgg = Hgg + damping * np.diag(np.diag(Hgg) + 1e-12)
-        diag_l = np.einsum("nii->ni", Hll)
-        Hll = Hll + damping * (diag_l[:, :, None] * np.eye(6) + 1e-12 * np.eye(6))
-    Hll_inv = np.asarray(np.linalg.inv(Hll), dtype=np.float64)
-    HglHinv = Hgl @ Hll_inv  # (n, 12, 6)
-    S = Hgg - HglHinv.transpose(1, 0, 2).reshape(12, -1) @ Hgl.transpose(0, 2, 1).reshape(-1, 12)
-    rhs = bg - HglHinv.transpose(1, 0, 2).reshape(12, -1) @ bl.reshape(-1)
-    return _Normal(S, rhs, Hll_inv, Hgl, bl)
-
-
-#: Natural sizes of the parameters (radians; 0.1 m) for the "small step" stopping rule.
-_STEP_SCALE = np.array([1.0] * 3 + [0.1] * 3 + [1.0] * 3 + [0.1] * 3)
-#: Relative eigenvalue (of the scaled Schur complement) below which a direction is unobservable.
-NULL_RTOL = 1e-10
-
-
-def _scaled_eigen(S: Array, fixed: Array | None) -> tuple[Array, Array, NDArray[np.bool_], Array]:
-    """Eigen-decomposition of ``P (D S D) P`` with the Jacobi scaling ``D = diag(S)^-1/2`` (every
-    parameter on the same footing, whatever its unit) and ``P`` the projector onto the complement
-    of the ``fixed`` parameter directions; which eigenpairs carry information (relative eigenvalue
-    above ``NULL_RTOL``); and the scaling."""
-    d = np.diag(S)
-    scale = np.where(d > 0, 1.0 / np.sqrt(np.where(d > 0, d, 1.0)), 1.0)
-    Ss = S * np.outer(scale, scale)
-    if fixed is not None and len(fixed):
-        # d . dtheta = 0 with dtheta = scale * dz: the forbidden direction of z is d * scale
-        basis = np.linalg.qr((np.asarray(fixed) * scale).T)[0]
-        P = np.eye(len(S)) - basis @ basis.T
-        Ss = P @ Ss @ P
-    evals, evecs = np.linalg.eigh(Ss)
-    keep = evals > NULL_RTOL * max(evals[-1], 1e-300)
-    return evals, evecs, keep, scale
-
-
-def solve_reduced(S: Array, rhs: Array, fixed: Array | None = None) -> tuple[Array, Array, Array]:
-    """Solve ``S d = -rhs`` in the complement of the fixed directions and of the directions with no
-    information (a pseudo-inverse in scaled variables).
-
-    Returns the step, the eigenvalues of the scaled S (ascending) and the null directions (in the
-    unscaled parameters, unit rows; the fixed ones included)."""
-    evals, evecs, keep, scale = _scaled_eigen(S, fixed)
-    inv = np.where(keep, 1.0 / np.where(keep, evals, 1.0), 0.0)
-    step = -scale * (evecs @ (inv * (evecs.T @ (scale * rhs))))
-    null = (evecs[:, ~keep] * scale[:, None]).T
-    null = null / np.linalg.norm(null, axis=1, keepdims=True) if len(null) else null
-    return step, evals, null
-
-
-def covariance_of(S: Array, fixed: Array | None = None) -> Array:
-    """``S^-1`` in the informative, free directions (a pseudo-inverse elsewhere)."""
-    evals, evecs, keep, scale = _scaled_eigen(S, fixed)
-    inv = np.where(keep, 1.0 / np.where(keep, evals, 1.0), 0.0)
-    return (evecs * inv) @ evecs.T * np.outer(scale, scale)
+    def update_noise(
+        self, evaluation: Evaluation, linearization: Linearization, weights: Array
+    ) -> float:
+        return 0.0
 
 
 def fit_maximum_likelihood(
@@ -405,61 +348,28 @@ def fit_maximum_likelihood(
     -------
     Fit
     """
-    if loss not in LOSSES:
-        raise InputError(f"unknown robust loss {loss!r}; expected one of: {', '.join(LOSSES)}")
-    Gt, Ct = T_base_gripper, T_cam_target
-    X, Y, G = X0.copy(), Y0.copy(), Gt.copy()
+    problem = PoseProblem(
+        T_base_gripper, T_cam_target, setup, noise, RobustLoss(loss, loss_scale, 12.0)
+    )
     fixed = None if fixed is None else np.asarray(fixed, dtype=np.float64)
-    res = _residuals(Gt, Ct, G, X, Y, setup)
-    r = pose_residuals_whitened(res, noise)
-    s2 = np.sum(r * r, axis=1)
-    w = _robust_weights(s2, loss, loss_scale)
-    cost = _robust_cost(s2, loss, loss_scale)
-    damping = 1e-6
-    converged, message, iterations = False, "maximum number of iterations reached", 0
-    for iterations in range(1, max_iterations + 1):  # noqa: B007 - reported after the loop
-        Jg, Jl = _jacobians(res, G, X, Y, setup, noise)
-        normal = _schur(Jg, Jl, r, w, damping)
-        dg, _, _ = solve_reduced(normal.S, normal.rhs, fixed)
-        dl = -np.einsum(
-            "nij,nj->ni", normal.Hll_inv, normal.bl + np.einsum("nji,j->ni", normal.Hgl, dg)
-        )
-        X2, Y2, G2 = _retract(X, Y, G, dg, dl)
-        res2 = _residuals(Gt, Ct, G2, X2, Y2, setup)
-        r2 = pose_residuals_whitened(res2, noise)
-        s2_new = np.sum(r2 * r2, axis=1)
-        cost2 = _robust_cost(s2_new, loss, loss_scale)
-        if cost2 <= cost:
-            decrease = cost - cost2
-            X, Y, G, res, r, s2 = X2, Y2, G2, res2, r2, s2_new
-            w = _robust_weights(s2, loss, loss_scale)
-            cost_before, cost = cost, _robust_cost(s2, loss, loss_scale)
-            damping = max(damping / 10.0, 1e-12)
-            small_step = np.max(np.abs(dg / _STEP_SCALE)) < 1e-8
-            relative = decrease / max(cost_before, 1e-300)
-            if relative <= tolerance or small_step:
-                converged, message = True, f"converged: relative cost decrease {relative:.1e}"
-                break
-        else:
-            damping *= 10.0
-            if damping > 1e8:
-                converged, message = True, "converged: no further decrease of the cost"
-                break
-    Jg, Jl = _jacobians(res, G, X, Y, setup, noise)
-    normal = _schur(Jg, Jl, r, w, 0.0)
-    _, evals, null = solve_reduced(normal.S, normal.rhs, fixed)
+    start = State((X0.copy(), Y0.copy()), T_base_gripper.copy())
+    sol = least_squares(
+        problem, start, fixed=fixed, max_iterations=max_iterations, tolerance=tolerance
+    )
+    X, Y = sol.state.globals
+    _, evals, null = solve_reduced(sol.reduced.S, sol.reduced.rhs, fixed)
     return Fit(
         X=X,
         Y=Y,
-        G=G,
-        covariance=covariance_of(normal.S, fixed),
+        G=sol.state.local,
+        covariance=covariance_of(sol.reduced.S, fixed),
         noise=noise,
-        weights=w,
-        cost=cost,
-        iterations=iterations,
-        converged=converged,
-        message=message,
-        residuals=res,
+        weights=sol.weights,
+        cost=sol.report.cost,
+        iterations=sol.report.iterations,
+        converged=sol.report.converged,
+        message=sol.report.message,
+        residuals=sol.evaluation.extra,
         null_directions=null,
         information_eigenvalues=evals,
     )
@@ -470,11 +380,10 @@ def information(
 ) -> Array:
     """The Schur complement ``S`` (12, 12) at (X, Y) with the true poses at the measured ones:
     the information about (X, Y) the data holds (its inverse is the Cramér-Rao bound there)."""
-    G = T_base_gripper
-    res = _residuals(G, T_cam_target, G, X, Y, setup)
-    r = pose_residuals_whitened(res, noise)
-    Jg, Jl = _jacobians(res, G, X, Y, setup, noise)
-    return _schur(Jg, Jl, r, np.ones(len(G)), 0.0).S
+    problem = PoseProblem(T_base_gripper, T_cam_target, setup, noise, RobustLoss())
+    state = State((X, Y), T_base_gripper)
+    ev = problem.evaluate(state)
+    return normal_equations(problem.linearize(state, ev), ev, np.ones(len(ev.rows)), 0.0).S
 
 
 def cramer_rao_bound(

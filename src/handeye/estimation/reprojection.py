@@ -39,17 +39,22 @@ import numpy.typing as npt
 from numpy.typing import NDArray
 
 from handeye.errors import InputError
-from handeye.estimation.likelihood import (
-    LOSSES,
-    _predicted,
-    _retract,
-    _robust_cost,
-    _robust_weights,
-    chain_derivatives,
+from handeye.estimation.engine import (
+    NOISE_ADOPT,
+    Block,
+    Evaluation,
+    Linearization,
+    RobustLoss,
+    SE3Block,
+    Solution,
+    State,
+    VectorBlock,
     covariance_of,
-    robot_jacobian,
-    solve_reduced,
+    hat_diagonal,
+    least_squares,
+    normal_equations,
 )
+from handeye.estimation.likelihood import chain_derivatives, chain_prediction, robot_jacobian
 from handeye.geometry import rotvec_from_matrix, skew
 from handeye.geometry.camera import intrinsic_vector, project_with_jacobians, split_intrinsics
 
@@ -58,9 +63,6 @@ __all__ = ["Corners", "ReprojectionFit", "chain_reprojection", "refine_reproject
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
-#: Natural sizes of the global parameters for the "small step" stopping rule: X and Y as in the
-#: likelihood, then pixels for (fx, fy, cx, cy) and 0.01 for the distortion coefficients.
-_POSE_SCALE = np.array([1.0] * 3 + [0.1] * 3 + [1.0] * 3 + [0.1] * 3)
 #: Smallest noise level kept (radians, metres, pixels): a group whose variance estimate vanishes
 #: is held here rather than at zero.
 NOISE_FLOOR = 1e-7
@@ -113,7 +115,7 @@ def chain_reprojection(
     predicted from ``T_base_gripper`` (measured), X and Y. Returns the per-corner error vectors
     (m, 2) in pixels and the per-pose RMS of the error lengths (n,), as OpenCV reports
     reprojection errors (NaN for a pose without corners)."""
-    P = _predicted(T_base_gripper, X, Y, setup)
+    P = chain_prediction(T_base_gripper, X, Y, setup)
     uv = _project(P, corners, K, dist)[0]
     err = corners.image_points - uv
     n = len(T_base_gripper)
@@ -180,136 +182,99 @@ class ReprojectionFit:
     robot_model: str = "fixed"
 
 
-@dataclass
-class _State:
-    X: Array
-    Y: Array
-    G: Array
-    theta: Array  # intrinsic parameters (fx, fy, cx, cy, *dist)
-
-
-def _segment_sum(values: Array, index: IntArray, n: int) -> Array:
-    out = np.zeros((n, *values.shape[1:]))
-    np.add.at(out, index, values)
-    return out
-
-
-class _Problem:
-    """Residuals and reduced normal equations of the corner model for one set of data."""
+class CornerProblem:
+    """The corner model as an engine problem: global blocks X, Y (left SE(3)) and, with
+    ``refine_intrinsics``, the intrinsic vector ``(fx, fy, cx, cy, *dist)`` (natural sizes 1 px
+    and 0.01 for the stopping rule); local blocks the true gripper poses when the robot is
+    adjusted, with the robot measurements as priors; one row of 2 whitened pixels per corner. The
+    noise levels ``sigma`` (pixels, robot rotation, robot translation) whiten the residuals and
+    are re-estimated by variance components when asked (:meth:`update_noise`)."""
 
     def __init__(
         self,
         Gt: Array,
         corners: Corners,
         setup: str,
+        theta: Array,
         refine_intrinsics: bool,
         adjust_robot: bool,
-        loss: str,
-        loss_scale: float,
+        loss: RobustLoss,
+        sigma: Array,
+        estimate: tuple[bool, bool],
     ) -> None:
         self.Gt, self.corners, self.setup = Gt, corners, setup
-        self.refine_intrinsics, self.adjust_robot = refine_intrinsics, adjust_robot
-        self.loss, self.loss_scale = loss, loss_scale
-        self.n = len(Gt)
+        self.adjust_robot, self.loss, self.sigma = adjust_robot, loss, sigma
+        self.estimate_pixels, self.estimate_robot = estimate
+        self.theta = theta  # the intrinsics (the start when refined)
+        intrinsics = VectorBlock(np.array([1.0] * 4 + [0.01] * (len(theta) - 4)))
+        self.blocks: tuple[Block, ...] = (SE3Block(), SE3Block())
+        if refine_intrinsics:
+            self.blocks = (*self.blocks, intrinsics)
 
-    def residuals(self, s: _State, sig: Array) -> tuple[Array, Array, Array]:
-        """Whitened corner residuals (m, 2), robot residuals (n, 6) and the camera points."""
-        K, dist = split_intrinsics(s.theta)
-        P = _predicted(s.G, s.X, s.Y, self.setup)
-        uv, _, _, _ = _project(P, self.corners, K, dist)
-        rc = (self.corners.image_points - uv) / sig[0]
-        rot = rotvec_from_matrix(np.swapaxes(s.G[:, :3, :3], -1, -2) @ self.Gt[:, :3, :3])
-        rr = np.concatenate([rot / sig[1], (self.Gt[:, :3, 3] - s.G[:, :3, 3]) / sig[2]], axis=1)
-        return rc, rr, rot
+    def _camera(self, state: State) -> tuple[Array, Array, Array]:
+        """The predicted camera poses (n, 4, 4) and the intrinsics ``K``, ``dist``."""
+        X, Y, *rest = state.globals
+        K, dist = split_intrinsics(rest[0] if rest else self.theta)
+        return chain_prediction(state.local, X, Y, self.setup), K, dist
 
-    def cost(self, rc: Array, rr: Array) -> float:
-        s2 = np.sum(rc * rc, axis=1)
-        robot = 0.5 * float(np.sum(rr * rr)) if self.adjust_robot else 0.0
-        return _robust_cost(s2, self.loss, self.loss_scale) + robot
+    def evaluate(self, state: State) -> Evaluation:
+        """Whitened corner rows (m, 2), robot priors (n, 6) when adjusted, and the robot rotation
+        residuals (n, 3) as ``extra``."""
+        P, K, dist = self._camera(state)
+        uv = _project(P, self.corners, K, dist)[0]
+        rc = (self.corners.image_points - uv) / self.sigma[0]
+        G, sig = state.local, self.sigma
+        rot = rotvec_from_matrix(np.swapaxes(G[:, :3, :3], -1, -2) @ self.Gt[:, :3, :3])
+        rr = np.concatenate([rot / sig[1], (self.Gt[:, :3, 3] - G[:, :3, 3]) / sig[2]], axis=1)
+        return Evaluation(rc, rr if self.adjust_robot else None, rot)
 
-    def jacobians(self, s: _State, sig: Array, rot: Array) -> tuple[Array, Array, Array]:
-        """Whitened corner Jacobians, global (m, 2, g) and local (m, 2, 6), and robot (n, 6, 6)."""
-        K, dist = split_intrinsics(s.theta)
-        P = _predicted(s.G, s.X, s.Y, self.setup)
+    def linearize(self, state: State, evaluation: Evaluation) -> Linearization:
+        """Whitened corner Jacobians, global (m, 2, g) and local (m, 2, 6), and the robot's."""
+        P, K, dist = self._camera(state)
+        X, Y = state.globals[0], state.globals[1]
         _, Jp, Ji, _ = _project(P, self.corners, K, dist)
-        d = chain_derivatives(s.G, s.X, s.Y, self.setup)
-        img = self.corners.image
+        d = chain_derivatives(state.local, X, Y, self.setup)
+        img, sig = self.corners.image, self.sigma
         # dp = -R_P [o]x rho + dt  (the rotation of P perturbed on the right)
         RPo = -P[img, :3, :3] @ skew(self.corners.object_points)  # (m, 3, 3)
-        dp_g = RPo @ d.drho_g[img] + d.dtp_g[img]
-        dp_l = RPo @ d.drho_l[img] + d.dtp_l[img]
-        Jg = -(Jp @ dp_g) / sig[0]
-        if self.refine_intrinsics:
+        Jg = -(Jp @ (RPo @ d.drho_g[img] + d.dtp_g[img])) / sig[0]
+        if len(self.blocks) > 2:
             Jg = np.concatenate([Jg, -Ji / sig[0]], axis=2)
-        Jl = -(Jp @ dp_l) / sig[0]
-        Jr = robot_jacobian(rot, sig[1], sig[2])
-        return Jg, Jl, Jr
-
-    def normal(
-        self, Jg: Array, Jl: Array, Jr: Array, rc: Array, rr: Array, w: Array, damping: float
-    ) -> tuple[Array, Array, Array, Array, Array]:
-        """Reduced normal equations: S, rhs, and the blocks for back-substitution."""
-        img, n = self.corners.image, self.n
-        wJg = Jg * w[:, None, None]
-        wJl = Jl * w[:, None, None]
-        g = Jg.shape[2]
-        Hgg = wJg.reshape(-1, g).T @ Jg.reshape(-1, g)
-        bg = wJg.reshape(-1, g).T @ rc.reshape(-1)
         if not self.adjust_robot:
-            if damping > 0:
-                Hgg = Hgg + damping * np.diag(np.diag(Hgg) + 1e-12)
-            empty = np.zeros((n, 6, 6))
-            return Hgg, bg, empty, np.zeros((n, g, 6)), np.zeros((n, 6))
-        Hgl = _segment_sum(np.swapaxes(wJg, 1, 2) @ Jl, img, n)  # (n, g, 6)
-        Hll = _segment_sum(np.swapaxes(wJl, 1, 2) @ Jl, img, n) + np.swapaxes(Jr, 1, 2) @ Jr
-        bl = _segment_sum(np.einsum("mki,mk->mi", wJl, rc), img, n) + np.einsum(
-            "nki,nk->ni", Jr, rr
-        )
-        if damping > 0:
-            Hgg = Hgg + damping * np.diag(np.diag(Hgg) + 1e-12)
-            diag_l = np.einsum("nii->ni", Hll)
-            Hll = Hll + damping * (diag_l[:, :, None] * np.eye(6) + 1e-12 * np.eye(6))
-        Hll_inv = np.asarray(np.linalg.inv(Hll), dtype=np.float64)
-        HglHinv = Hgl @ Hll_inv
-        S = Hgg - HglHinv.transpose(1, 0, 2).reshape(g, -1) @ Hgl.transpose(0, 2, 1).reshape(-1, g)
-        rhs = bg - HglHinv.transpose(1, 0, 2).reshape(g, -1) @ bl.reshape(-1)
-        return S, rhs, Hll_inv, Hgl, bl
+            return Linearization(Jg)
+        Jl = -(Jp @ (RPo @ d.drho_l[img] + d.dtp_l[img])) / sig[0]
+        Jr = robot_jacobian(evaluation.extra, sig[1], sig[2])
+        return Linearization(Jg, Jl, img, len(self.Gt), Jr)
 
-    def hat_diagonal(
-        self,
-        Jg: Array,
-        Jl: Array,
-        Jr: Array,
-        w: Array,
-        S: Array,
-        Hll_inv: Array,
-        Hgl: Array,
-    ) -> tuple[Array, Array]:
-        """Diagonal of the hat matrix on the corner rows (m, 2) and the robot rows (n, 6):
-        ``diag(K J_l^T) + diag(M S^-1 M^T)`` with ``K = J_l H_ll^-1``, ``M = J_g - K H_gl^T``."""
-        S_inv = covariance_of(S)
-        sw = np.sqrt(w)[:, None, None]
-        Jg, Jl = Jg * sw, Jl * sw
-        img = self.corners.image
-        if not self.adjust_robot:
-            return np.einsum("mij,jk,mik->mi", Jg, S_inv, Jg), np.zeros((self.n, 6))
-        Kc = Jl @ Hll_inv[img]
-        Mc = Jg - Kc @ np.swapaxes(Hgl[img], 1, 2)
-        hc = np.einsum("mij,mij->mi", Kc, Jl) + np.einsum("mij,jk,mik->mi", Mc, S_inv, Mc)
-        Kr = Jr @ Hll_inv
-        Mr = -Kr @ np.swapaxes(Hgl, 1, 2)
-        hr = np.einsum("nij,nij->ni", Kr, Jr) + np.einsum("nij,jk,nik->ni", Mr, S_inv, Mr)
-        return hc, hr
+    def update_noise(
+        self, evaluation: Evaluation, linearization: Linearization, weights: Array
+    ) -> float:
+        """One variance-component step on the noise levels asked for (a robust scale of the
+        pixels with a robust loss); adopted when a log level moves by more than NOISE_ADOPT."""
+        if not (self.estimate_pixels or self.estimate_robot):
+            return 0.0
+        reduced = normal_equations(linearization, evaluation, weights, 0.0)
+        hc, hr = hat_diagonal(linearization, weights, reduced)
+        rc, rr, sig = evaluation.rows, evaluation.prior, self.sigma
+        new = _variance_components(rc, rr, hc, hr, weights, sig, self.estimate_robot)
+        if not self.estimate_pixels:
+            new[0] = sig[0]
+        elif self.loss.kind != "none":  # with a robust loss, a robust scale: outliers must not
+            new[0] = max(sig[0] * 1.4826 * float(np.median(np.abs(rc))), NOISE_FLOOR)
+        change = float(np.max(np.abs(np.log(new / sig))))
+        if change > NOISE_ADOPT:
+            self.sigma = new
+        return change
 
 
 def _variance_components(
-    rc: Array, rr: Array, hc: Array, hr: Array, w: Array, sig: Array, estimate_robot: bool
+    rc: Array, rr: Array | None, hc: Array, hr: Array, w: Array, sig: Array, estimate_robot: bool
 ) -> Array:
     """One Förstner step: ``sigma_k^2 <- sigma_k^2 sum_k w r^2 / sum_k (1 - h)`` for the groups
     pixels, robot rotation, robot translation (the robot ones only when ``estimate_robot``)."""
     new = sig.copy()
     groups = [(w[:, None] * rc * rc, hc, 0)]
-    if estimate_robot:
+    if estimate_robot and rr is not None:
         groups += [(rr[:, 0:3] ** 2, hr[:, 0:3], 1), (rr[:, 3:6] ** 2, hr[:, 3:6], 2)]
     for sq, h, k in groups:
         redundancy = float(np.sum(1.0 - h))
@@ -366,8 +331,7 @@ def refine_reprojection(
     max_iterations, tolerance:
         Levenberg-Marquardt stopping rules.
     """
-    if loss not in LOSSES:
-        raise InputError(f"unknown robust loss {loss!r}; expected one of: {', '.join(LOSSES)}")
+    robust = RobustLoss(loss, loss_scale, 12.0)  # the pose's threshold, k^2 = 12 scale^2
     if len(corners) == 0:
         raise InputError("no corners to refine on")
     Gt = np.asarray(T_base_gripper, dtype=np.float64)
@@ -376,98 +340,61 @@ def refine_reprojection(
             "robot_noise must be 'fixed', 'estimated' or (rotation, translation); "
             f"got {robot_noise!r}"
         )
-    adjust_robot = robot_noise != "fixed"
     given = None if isinstance(robot_noise, str) else tuple(float(v) for v in robot_noise)
-    problem = _Problem(Gt, corners, setup, refine_intrinsics, adjust_robot, loss, loss_scale)
     theta0 = intrinsic_vector(K, dist)
-    step_scale = np.concatenate(
-        [_POSE_SCALE, [1.0, 1.0, 1.0, 1.0], np.full(len(theta0) - 4, 0.01)]
-        if refine_intrinsics
-        else [_POSE_SCALE]
+    sigma = np.array([pixel_sigma or 1.0, given[0] if given else 1e-4, given[1] if given else 1e-4])
+    problem = CornerProblem(
+        Gt,
+        corners,
+        setup,
+        theta0,
+        refine_intrinsics,
+        robot_noise != "fixed",
+        robust,
+        sigma,
+        (pixel_sigma is None, robot_noise == "estimated"),
     )
     X, Y = np.array(X0, dtype=np.float64), np.array(Y0, dtype=np.float64)
-    state = _State(X, Y, Gt.copy(), theta0)
-    estimate_pixels, estimate_robot = pixel_sigma is None, robot_noise == "estimated"
-    sig = np.array(
-        [
-            pixel_sigma if pixel_sigma is not None else 1.0,
-            given[0] if given else 1e-4,
-            given[1] if given else 1e-4,
-        ]
+    start = State((X, Y, theta0) if refine_intrinsics else (X, Y), Gt.copy())
+    if pixel_sigma is None:  # start from a robust scale of the corner errors at the initial values
+        rc0 = problem.evaluate(start).rows * sigma[0]
+        problem.sigma[0] = max(1.4826 * float(np.median(np.abs(rc0))), NOISE_FLOOR)
+    sol = least_squares(
+        problem, start, max_iterations=max_iterations, tolerance=tolerance, step_tolerance=1e-9
     )
-    if estimate_pixels:  # start from a robust scale of the corner errors at the initial values
-        rc0, _, _ = problem.residuals(state, np.array([1.0, 1.0, 1.0]))
-        sig[0] = max(1.4826 * float(np.median(np.abs(rc0))), NOISE_FLOOR)
-    rc, rr, rot = problem.residuals(state, sig)
-    w = _robust_weights(np.sum(rc * rc, axis=1), loss, loss_scale)
-    cost = problem.cost(rc, rr)
-    damping = 1e-6
-    converged, message, iterations = False, "maximum number of iterations reached", 0
-    for iterations in range(1, max_iterations + 1):  # noqa: B007 - reported after the loop
-        Jg, Jl, Jr = problem.jacobians(state, sig, rot)
-        if estimate_pixels or estimate_robot:
-            S0, _, Hll_inv0, Hgl0, _ = problem.normal(Jg, Jl, Jr, rc, rr, w, 0.0)
-            hc, hr = problem.hat_diagonal(Jg, Jl, Jr, w, S0, Hll_inv0, Hgl0)
-            new_sig = _variance_components(rc, rr, hc, hr, w, sig, estimate_robot)
-            if not estimate_pixels:
-                new_sig[0] = sig[0]
-            elif loss != "none":  # with a robust loss, a robust scale: outliers must not set it
-                new_sig[0] = max(sig[0] * 1.4826 * float(np.median(np.abs(rc))), NOISE_FLOOR)
-            noise_change = float(np.max(np.abs(np.log(new_sig / sig))))
-            if noise_change > 1e-4:
-                sig = new_sig
-                rc, rr, rot = problem.residuals(state, sig)
-                w = _robust_weights(np.sum(rc * rc, axis=1), loss, loss_scale)
-                cost = problem.cost(rc, rr)
-                Jg, Jl, Jr = problem.jacobians(state, sig, rot)
-        else:
-            noise_change = 0.0
-        S, rhs, Hll_inv, Hgl, bl = problem.normal(Jg, Jl, Jr, rc, rr, w, damping)
-        step, _, _ = solve_reduced(S, rhs)
-        if adjust_robot:
-            dl = -np.einsum("nij,nj->ni", Hll_inv, bl + np.einsum("nji,j->ni", Hgl, step))
-        else:
-            dl = np.zeros((problem.n, 6))
-        X2, Y2, G2 = _retract(state.X, state.Y, state.G, step[:12], dl)
-        trial = _State(X2, Y2, G2, state.theta + (step[12:] if refine_intrinsics else 0.0))
-        rc2, rr2, rot2 = problem.residuals(trial, sig)
-        cost2 = problem.cost(rc2, rr2)
-        if cost2 <= cost:
-            decrease = cost - cost2
-            state, rc, rr, rot = trial, rc2, rr2, rot2
-            w = _robust_weights(np.sum(rc * rc, axis=1), loss, loss_scale)
-            cost_before, cost = cost, problem.cost(rc, rr)
-            damping = max(damping / 10.0, 1e-12)
-            relative = decrease / max(cost_before, 1e-300)
-            small = np.max(np.abs(step / step_scale)) < 1e-9
-            if (relative <= tolerance or small) and noise_change < 1e-3:
-                converged, message = True, f"converged: relative cost decrease {relative:.1e}"
-                break
-        else:
-            damping *= 10.0
-            if damping > 1e8 and noise_change < 1e-3:
-                converged, message = True, "converged: no further decrease of the cost"
-                break
-    Jg, Jl, Jr = problem.jacobians(state, sig, rot)
-    S, _, _, _, _ = problem.normal(Jg, Jl, Jr, rc, rr, w, 0.0)
-    K_fit, dist_fit = split_intrinsics(state.theta)
-    err, per_image = chain_reprojection(Gt, corners, K_fit, dist_fit, state.X, state.Y, setup=setup)
+    return _result(sol, problem, Gt, corners, setup, robot_noise)
+
+
+def _result(
+    sol: Solution,
+    problem: CornerProblem,
+    Gt: Array,
+    corners: Corners,
+    setup: str,
+    robot_noise: tuple[float, float] | str,
+) -> ReprojectionFit:
+    """The fit record at the engine's optimum (the chain error with the measured robot poses)."""
+    X, Y, *rest = sol.state.globals
+    K_fit, dist_fit = split_intrinsics(rest[0] if rest else problem.theta)
+    err, per_image = chain_reprojection(Gt, corners, K_fit, dist_fit, X, Y, setup=setup)
+    estimated = problem.estimate_pixels or problem.estimate_robot
+    sig = problem.sigma
     return ReprojectionFit(
-        X=state.X,
-        Y=state.Y,
-        G=state.G,
+        X=X,
+        Y=Y,
+        G=sol.state.local,
         K=K_fit,
         dist=dist_fit,
-        covariance=covariance_of(S),
+        covariance=covariance_of(sol.reduced.S),
         pixel_sigma=float(sig[0]),
         robot_rotation_sigma=float(sig[1]),
         robot_translation_sigma=float(sig[2]),
         chain_rms_px=float(np.sqrt(np.mean(np.sum(err * err, axis=1)))),
         per_image_rms_px=per_image,
-        weights=w,
-        iterations=iterations,
-        converged=converged,
-        message=message,
-        noise_source="given" if not (estimate_pixels or estimate_robot) else "estimated",
-        robot_model="fixed" if not adjust_robot else ("estimated" if estimate_robot else "given"),
+        weights=sol.weights,
+        iterations=sol.report.iterations,
+        converged=sol.report.converged,
+        message=sol.report.message,
+        noise_source="estimated" if estimated else "given",
+        robot_model=robot_noise if isinstance(robot_noise, str) else "given",
     )
