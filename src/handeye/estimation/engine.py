@@ -50,7 +50,7 @@ left rotation), ``-I`` (translation) and ``-R q_j`` (the scale)::
 
         def evaluate(self, state):
             T, s = state.globals
-            return Evaluation(p - s * (q @ T[:3, :3].T + T[:3, 3]))
+            return Evaluation(p - s * q @ T[:3, :3].T - T[:3, 3])
 
         def linearize(self, state, evaluation):
             T, s = state.globals
