@@ -1,14 +1,15 @@
 """The least-squares engine: a new parameter block is a block, the problems' Jacobians, the robust
 loss, gauge directions, and the two estimators unchanged by the move onto the engine."""
 
+import os
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 import handeye
+from conftest import REPO
 from handeye.estimation import engine as E
 from handeye.estimation.likelihood import PoseProblem, fit_maximum_likelihood
 from handeye.estimation.model import NoiseModel
@@ -530,8 +531,14 @@ def test_the_estimators_on_the_engine_give_the_recorded_results(key):
 
 
 def test_the_benchmark_runs():
-    script = Path(__file__).resolve().parents[1] / "benchmarks" / "engine.py"
-    out = subprocess.run(
-        [sys.executable, str(script), "--quick"], capture_output=True, text=True, check=True
-    ).stdout
-    assert "| problem |" in out and "pose likelihood" in out and "corners" in out
+    env = {**os.environ, "PYTHONPATH": str(REPO / "src")}
+    done = subprocess.run(
+        [sys.executable, str(REPO / "benchmarks" / "engine.py"), "--quick"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=600,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "| problem | solver |" in done.stdout and "| ours |" in done.stdout
+    assert "scipy trf" in done.stdout and "robot estimated" in done.stdout

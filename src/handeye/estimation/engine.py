@@ -99,6 +99,7 @@ __all__ = [
     "normal_equations",
     "retract",
     "solve_reduced",
+    "total_cost",
 ]
 
 Array = NDArray[np.float64]
