@@ -303,11 +303,16 @@ class Solution:
 
 
 def _segment_sum(values: Array, index: IntArray | None, n: int) -> Array:
-    """Sums of ``values`` (m, ...) over the rows of each local block (n, ...)."""
+    """Sums of ``values`` (m, ...) over the rows of each local block (n, ...): contiguous runs
+    of the sorted rows added by ``np.add.reduceat``."""
     if index is None:
         return values
+    order = None if np.all(index[1:] >= index[:-1]) else np.argsort(index, kind="stable")
+    idx = index if order is None else index[order]
+    vals = values if order is None else values[order]
+    present, starts = np.unique(idx, return_index=True)
     out = np.zeros((n, *values.shape[1:]))
-    np.add.at(out, index, values)
+    out[present] = np.add.reduceat(vals, starts, axis=0)
     return out
 
 
