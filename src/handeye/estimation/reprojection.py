@@ -19,11 +19,14 @@ robot poses are taken as exact: the "floor" fit, the smallest corner error reach
 measured chain (Koide and Menegatti's objective).
 
 The parameters and their perturbations are those of the likelihood (global ``(a, b, c, d)`` of X
-and Y, then the intrinsics; local ``(e_i, f_i)`` of each gripper pose), the normal equations are
-reduced by the same Schur complement, and the noise levels, when not given, are estimated by
-variance-component estimation (Förstner 1979): each group's (pixels, robot rotation, robot
-translation) weighted sum of squares equals its share of the redundancy; with a robust loss the
-pixel noise is the robust scale (1.4826 times the median absolute corner error) instead.
+and Y, then the intrinsics; local ``(e_i, f_i)`` of each gripper pose): :class:`CornerProblem` is a
+problem on the engine of :mod:`handeye.estimation.engine` (rows of 2 pixels mapped to their pose,
+the robot measurements as priors on the local blocks, the same Schur complement). The noise
+levels, when not given, are estimated in the loop by variance-component estimation (Förstner
+1979): each group's (pixels, robot rotation, robot translation) weighted sum of squares equals its
+share of the redundancy (one minus the leverages); with a robust loss the pixel noise is the robust
+scale (1.4826 times the median absolute corner error) instead. The robust threshold is that of the
+pose likelihood, ``k^2 = 12 scale^2`` on a corner's squared whitened error.
 
 The measure to report is :func:`chain_reprojection`: the corners projected with ``T_cam_target``
 predicted from the MEASURED robot poses, X, Y and the intrinsics: the ground-truth-free error of a
