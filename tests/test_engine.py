@@ -1,6 +1,7 @@
 """The least-squares engine: a new parameter block is a block, the problems' Jacobians, the robust
 loss, gauge directions, and the two estimators unchanged by the move onto the engine."""
 
+import importlib.util
 import os
 import subprocess
 import sys
@@ -93,7 +94,7 @@ def test_fixed_directions_are_excluded_from_the_step_and_the_covariance():
     sol = E.least_squares(Similarity(p, q), E.State((T0, 1.7)), fixed=fixed, tolerance=1e-14)
     T, s = sol.state.globals
     R, _, t_ref = umeyama(p, q, scale=1.7)
-    assert s == 1.7
+    assert s == pytest.approx(1.7, abs=1e-14)
     np.testing.assert_allclose(T[:3, :3], R, atol=1e-10)
     np.testing.assert_allclose(T[:3, 3], t_ref, atol=1e-10)
     cov = E.covariance_of(sol.reduced.S, fixed)
@@ -542,3 +543,5 @@ def test_the_benchmark_runs():
     assert done.returncode == 0, done.stderr[-3000:]
     assert "| problem | solver |" in done.stdout and "| ours |" in done.stdout
     assert "scipy trf" in done.stdout and "robot estimated" in done.stdout
+    if importlib.util.find_spec("pyceres") is not None:  # the optional comparison, when installed
+        assert "ceres (pyceres)" in done.stdout

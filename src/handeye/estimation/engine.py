@@ -55,16 +55,19 @@ left rotation), ``-I`` (translation) and ``-R q_j`` (the scale)::
         def linearize(self, state, evaluation):
             T, s = state.globals
             Rq = q @ T[:3, :3].T
-            J = np.concatenate([s * skew(Rq), -np.broadcast_to(np.eye(3), (m, 3, 3)),
-                                -Rq[:, :, None]], axis=2)
-            return Linearization(J)
+            eye = np.broadcast_to(np.eye(3), (len(q), 3, 3))
+            return Linearization(np.concatenate([s * skew(Rq), -eye, -Rq[:, :, None]], axis=2))
 
         def update_noise(self, evaluation, linearization, weights):
             return 0.0
 
     solution = least_squares(Similarity(), State((T0, 1.0)))
 
-A time offset would be one more :class:`ScalarBlock` and one more Jacobian column, in the same way.
+To add a block to an existing problem (a time offset, a scale of the camera's translations in the
+pose likelihood): append it to the problem's ``blocks`` and its value to the state's ``globals``,
+use the value in ``evaluate``, and append its columns to ``J_g`` in ``linearize``; its steps,
+damping, stopping rule (its ``step_scale``) and its rows and columns in :func:`covariance_of` come
+from the engine.
 """
 
 from __future__ import annotations
