@@ -8,13 +8,12 @@ metres and radians; quaternions ``wxyz``.
 import logging
 
 from handeye import geometry, motions, solvers
+from handeye._version import __version__
 from handeye.calibration import calibrate
 from handeye.diagnostics.doctor import diagnose
 from handeye.errors import ConventionError, DegenerateMotionError, HandEyeError, InputError
 from handeye.estimation.model import NoiseModel
 from handeye.result import Calibration, Frames
-
-__version__ = "0.1.0"
 
 __all__ = [
     "Calibration",

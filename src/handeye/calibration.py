@@ -20,10 +20,10 @@ from handeye import solvers
 from handeye.diagnostics import pose_residuals
 from handeye.diagnostics.doctor import apply_fixes, diagnose
 from handeye.errors import ConventionError, InputError
-from handeye.estimation.likelihood import LOSSES, fit_maximum_likelihood
-from handeye.estimation.model import NoiseModel
+from handeye.estimation.likelihood import fit_maximum_likelihood
+from handeye.estimation.model import LOSSES, NoiseModel
 from handeye.estimation.noise import NoiseEstimate, chain_mahalanobis, estimate_noise
-from handeye.estimation.robust import congruence_outliers, ransac
+from handeye.estimation.robust import INLIER_SHARE, congruence_outliers, ransac
 from handeye.geometry import average_transforms
 from handeye.motions import SETUPS, PoseMotions, camera_chain
 from handeye.result import Calibration, Frames
@@ -181,8 +181,6 @@ def _calibrate_closed_form(
     )
 
 
-#: The share of correct poses the model-based inlier test keeps (one in a thousand is set aside).
-INLIER_SHARE = 0.999
 #: With the noise estimated from fewer poses than this, the covariance is said to be optimistic
 #: (95% intervals: about 90% coverage at 5 poses, 93% at 10; docs/benchmarks.md).
 FEW_POSES = 10

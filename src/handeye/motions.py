@@ -26,7 +26,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal, get_args
 
 import numpy as np
 import numpy.typing as npt
@@ -55,9 +55,11 @@ __all__ = [
     "MotionArrays",
     "MotionChunk",
     "Motions",
+    "Pairing",
     "PoseMotions",
     "SelectedMotions",
     "SelectionReport",
+    "Setup",
     "align_signs",
     "camera_chain",
     "checked_motions",
@@ -71,8 +73,12 @@ __all__ = [
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
-PAIRINGS = ("all", "consecutive", "reference")
-SETUPS = ("eye-in-hand", "eye-to-hand")
+#: The setup: camera on the gripper (X = T_gripper_cam) or fixed (X = T_gripper_target).
+Setup = Literal["eye-in-hand", "eye-to-hand"]
+#: Motions of the AX=XB solvers: all pairs, consecutive poses, or every pose against the first.
+Pairing = Literal["all", "consecutive", "reference"]
+SETUPS: tuple[Setup, ...] = get_args(Setup)
+PAIRINGS: tuple[Pairing, ...] = get_args(Pairing)
 #: Motions per chunk: 32768 motions keep every intermediate array of a solver under ~15 MB.
 CHUNK_SIZE = 32768
 #: Motions whose ``|w|`` (cosine of the half angle) is below this, within 5.7 degrees of a half

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from handeye._version import __version__
 from handeye.diagnostics import Residuals
 from handeye.geometry import quat_from_matrix
 
@@ -81,8 +82,6 @@ class Calibration:
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON contract of DESIGN.md (keys may be added, never renamed or removed)."""
-        from handeye import __version__
-
         return {
             "handeye_version": __version__,
             "setup": self.setup,

@@ -18,6 +18,8 @@ from handeye.cli.common import (
 )
 from handeye.cli.detect import default_cache_dir, detect_with_progress, read_robot
 from handeye.errors import ConventionError, InputError
+from handeye.estimation.model import LOSSES
+from handeye.motions import PAIRINGS, SETUPS
 
 EXAMPLES = """\
 examples:
@@ -50,7 +52,7 @@ def add_parser(commands: Any) -> None:
     model = p.add_argument_group("calibration")
     model.add_argument(
         "--setup",
-        choices=("eye-in-hand", "eye-to-hand"),
+        choices=SETUPS,
         default="eye-in-hand",
         help="camera on the gripper (default) or fixed, looking at a target on it",
     )
@@ -63,7 +65,7 @@ def add_parser(commands: Any) -> None:
     )
     model.add_argument(
         "--pairing",
-        choices=("all", "consecutive", "reference"),
+        choices=PAIRINGS,
         default="all",
         help="motions for the closed forms (default all pairs)",
     )
@@ -75,7 +77,7 @@ def add_parser(commands: Any) -> None:
     )
     model.add_argument(
         "--loss",
-        choices=("none", "huber", "cauchy"),
+        choices=LOSSES,
         default="none",
         help="robust loss of the final refinement (default none)",
     )

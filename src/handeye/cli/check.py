@@ -8,6 +8,7 @@ import sys
 from typing import Any
 
 from handeye.cli.common import add_input_arguments, read_inputs
+from handeye.motions import SETUPS
 
 EXAMPLES = """\
 examples:
@@ -28,7 +29,7 @@ def add_parser(commands: Any) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_input_arguments(p)
-    p.add_argument("--setup", choices=("eye-in-hand", "eye-to-hand"), default="eye-in-hand")
+    p.add_argument("--setup", choices=SETUPS, default="eye-in-hand")
     p.add_argument("--json", action="store_true", help="print the findings as JSON on stdout")
     p.set_defaults(run=run)
 

@@ -4,15 +4,21 @@ through the named constructors and :meth:`NoiseModel.describe`)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal, get_args
 
 import numpy as np
 from numpy.typing import NDArray
 
 from handeye.errors import InputError
 
-__all__ = ["NoiseModel"]
+__all__ = ["LOSSES", "Loss", "NoiseModel"]
 
 Array = NDArray[np.float64]
+
+#: Robust loss of a maximum-likelihood fit on the squared Mahalanobis distances ``s``: none
+#: (Gaussian, ``s/2``), Huber or Cauchy (heavy tails).
+Loss = Literal["none", "huber", "cauchy"]
+LOSSES: tuple[Loss, ...] = get_args(Loss)
 
 
 @dataclass(frozen=True)

@@ -34,7 +34,7 @@ from handeye.geometry import (
 from handeye.motions import PoseMotions
 from handeye.solvers.daniilidis import line_coefficients, rank_deficiencies, solve_grams
 
-__all__ = ["RobustStart", "congruence_outliers", "ransac"]
+__all__ = ["INLIER_SHARE", "RobustStart", "congruence_outliers", "ransac"]
 
 Array = NDArray[np.float64]
 
@@ -42,7 +42,8 @@ Array = NDArray[np.float64]
 PREFILTER_FACTOR = 8.0
 #: ... and exceeds this absolute floor (radians), so that noise-free data has no outliers.
 PREFILTER_FLOOR = np.radians(0.05)
-#: The share of correct poses inside RANSAC's inlier bound.
+#: The share of correct poses an inlier test keeps (one in a thousand is set aside): RANSAC's
+#: bound here, and the model-based test of :func:`handeye.calibration.inlier_bound`.
 INLIER_SHARE = 0.999
 #: Minimal sets solved together in one batched computation.
 BATCH = 32
