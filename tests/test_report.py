@@ -290,8 +290,9 @@ def test_applied_convention_fixes_are_warnings_not_problems():
 
 def test_a_fit_that_did_not_converge_is_a_problem():
     cal = calibrated()
-    ml = {**cal.diagnostics["maximum_likelihood"], "converged": False, "message": "max iter"}
-    cal = dataclasses.replace(cal, diagnostics={**cal.diagnostics, "maximum_likelihood": ml})
+    assert cal.refinement is not None
+    ml = dataclasses.replace(cal.refinement, converged=False, message="max iter")
+    cal = dataclasses.replace(cal, refinement=ml)
     html = render_report(cal)
     assert "Check before use: Maximum likelihood did not converge" in verdict_of(html)
     assert "try a robust loss" in html
@@ -328,6 +329,22 @@ def test_script_json_cannot_close_its_script():
     assert json.loads(text) == {"a": "</script><!-- & \u2028"}
 
 
+class WithImageFields:
+    """A result from images, as the report sees it: a Calibration and a JSON with the camera."""
+
+    def __init__(self, calibration):
+        self.calibration = calibration
+        self.final_fit = calibration.final_fit
+        self.corner_refinement = None
+
+    def to_dict(self):
+        return {
+            **self.calibration.to_dict(),
+            "intrinsics": INTRINSICS,
+            "reprojection_px": REPROJECTION,
+        }
+
+
 def test_images_intrinsics_and_reprojection():
     cal = calibrated(n=12, seed=6)
     images = board_images()
@@ -341,9 +358,8 @@ def test_images_intrinsics_and_reprojection():
     for text in ("612.50, 611.75", "320.25, 240.50", "640 x 480", "1.450 px RMS", "not used"):
         assert text in grid
     assert len(re.findall(r'class="bar (?:inlier|outlier)" data-index', grid)) == 2
-    # the same from the diagnostics, where an image pipeline can put them
-    diag = {**cal.diagnostics, "intrinsics": INTRINSICS, "reprojection_px": REPROJECTION}
-    again = render_report(dataclasses.replace(cal, diagnostics=diag), images=images)
+    # the same from the result's JSON, where an image pipeline puts them
+    again = render_report(WithImageFields(cal), images=images)
     assert "612.50, 611.75" in again and "1.450 px RMS" in again
     assert 'id="images"' not in render_report(cal)
 

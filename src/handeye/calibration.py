@@ -10,7 +10,9 @@ Setups (DESIGN.md):
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 import numpy.typing as npt
@@ -18,21 +20,37 @@ from numpy.typing import NDArray
 
 from handeye import solvers
 from handeye.diagnostics import pose_residuals
-from handeye.diagnostics.doctor import apply_fixes, diagnose
-from handeye.errors import ConventionError, InputError
-from handeye.estimation.likelihood import fit_maximum_likelihood
-from handeye.estimation.model import LOSSES, NoiseModel
+from handeye.diagnostics.doctor import Diagnosis, apply_fixes, diagnose
+from handeye.errors import ConventionError
+from handeye.estimation.likelihood import Fit, fit_maximum_likelihood
+from handeye.estimation.model import Loss, NoiseModel, check_loss
 from handeye.estimation.noise import NoiseEstimate, chain_mahalanobis, estimate_noise
 from handeye.estimation.robust import INLIER_SHARE, congruence_outliers, ransac
 from handeye.geometry import average_transforms
-from handeye.motions import SETUPS, PoseMotions, camera_chain
+from handeye.motions import Pairing, PoseMotions
+from handeye.poses import Poses, check_setup
+from handeye.records import (
+    NOISE_NOTE,
+    ClosedFormSummary,
+    NoiseLevels,
+    Observability,
+    Refinement,
+    Screening,
+)
 from handeye.result import Calibration, Frames
 from handeye.solvers.daniilidis import degeneracy_error, solve_motions
-from handeye.validation import check_same_length, check_transforms
 
-__all__ = ["calibrate", "calibrate_auto", "estimate_Y"]
+__all__ = ["FEW_POSES_WARNING", "calibrate", "calibrate_auto", "calibrate_poses", "estimate_Y"]
 
 Array = NDArray[np.float64]
+Mask = NDArray[np.bool_]
+
+#: With the noise estimated from fewer poses than this, the covariance is said to be optimistic
+#: (95% intervals: about 90% coverage at 5 poses, 93% at 10; docs/benchmarks.md).
+FEW_POSES = 10
+FEW_POSES_WARNING = "the noise levels are estimated from only"
+#: Rounds of (inlier test, noise estimate, fit) until the inliers no longer change.
+MAX_INLIER_ROUNDS = 3
 
 
 def estimate_Y(T_base_gripper: Array, X: Array, C: Array) -> Array:
@@ -104,89 +122,102 @@ def calibrate(
     DegenerateMotionError
         The motions cannot determine X (closed forms, or ``strict``).
     """
-    if setup not in SETUPS:
-        raise InputError(f"unknown setup {setup!r}; expected one of: {', '.join(SETUPS)}")
-    if loss not in LOSSES:
-        raise InputError(f"unknown robust loss {loss!r}; expected one of: {', '.join(LOSSES)}")
-    solver = None if method == "auto" else solvers.get(method)
-    G = check_transforms(T_base_gripper, "T_base_gripper")
-    T_ct = check_transforms(T_cam_target, "T_cam_target")
-    check_same_length(G, T_ct, "T_base_gripper", "T_cam_target")
-    if len(G) < 3:
-        raise InputError(f"at least 3 poses are needed (2 motions); got {len(G)}")
+    check_setup(setup)
+    checked_loss = check_loss(loss)
+    if method != "auto":
+        solvers.get(method)
+    return calibrate_poses(
+        Poses.checked(T_base_gripper, T_cam_target, setup),
+        method=method,
+        pairing=cast(Pairing, pairing),  # checked where the motions are paired
+        frames=frames,
+        noise=noise.checked() if noise else None,
+        loss=checked_loss,
+        strict=strict,
+        fix_conventions=fix_conventions,
+        seed=seed,
+    )
+
+
+def calibrate_poses(
+    poses: Poses,
+    *,
+    method: str = "auto",
+    pairing: Pairing = "all",
+    frames: Frames | None = None,
+    noise: NoiseModel | None = None,
+    loss: Loss = "none",
+    strict: bool = False,
+    fix_conventions: bool = False,
+    seed: int = 0,
+) -> Calibration:
+    """:func:`calibrate` on poses validated at the door (:meth:`Poses.checked
+    <handeye.poses.Poses.checked>`) and checked options (a known ``loss``, ``noise`` checked):
+    the entry point of pipelines that validated their poses already (e.g. from images).
+
+    ``auto``: the convention doctor (raise, or apply its fixes with ``fix_conventions``), then
+    :func:`calibrate_auto` with the doctor's report and notes; a closed-form name: that solver.
+    """
     frames = frames or Frames()
-    if solver is None:
-        diagnosis = diagnose(G, T_ct, setup=setup)
-        notes: list[str] = []
-        if diagnosis.findings:
-            if not fix_conventions:
-                raise ConventionError(
-                    "the poses break a convention: "
-                    + "; ".join(
-                        f"[{f.code}] {f.message} (fix: {f.fix})" for f in diagnosis.findings
-                    )
-                    + ". Pass fix_conventions=True (--fix-conventions) to apply the fixes.",
-                    diagnosis.findings,
-                )
-            G, T_ct, notes = apply_fixes(G, T_ct, diagnosis)
-        result = calibrate_auto(
-            G,
-            T_ct,
-            setup=setup,
-            frames=frames,
-            noise=noise.checked() if noise else None,
-            loss=loss,
-            strict=strict,
-            seed=seed,
-        )
-        result.diagnostics["doctor"] = diagnosis.to_dict()
-        result.warnings.extend(notes + diagnosis.warnings)
-        return result
-    return _calibrate_closed_form(G, T_ct, solver, setup=setup, pairing=pairing, frames=frames)
+    if method != "auto":
+        return _calibrate_closed_form(poses, solvers.get(method), pairing=pairing, frames=frames)
+    diagnosis = diagnose(poses.T_base_gripper, poses.T_cam_target, setup=poses.setup)
+    notes: list[str] = []
+    if diagnosis.findings:
+        if not fix_conventions:
+            raise ConventionError(
+                "the poses break a convention: "
+                + "; ".join(f"[{f.code}] {f.message} (fix: {f.fix})" for f in diagnosis.findings)
+                + ". Pass fix_conventions=True (--fix-conventions) to apply the fixes.",
+                diagnosis.findings,
+            )
+        G, T_ct, notes = apply_fixes(poses.T_base_gripper, poses.T_cam_target, diagnosis)
+        poses = Poses(G, T_ct, poses.setup)
+    return calibrate_auto(
+        poses,
+        frames=frames,
+        noise=noise,
+        loss=loss,
+        strict=strict,
+        seed=seed,
+        doctor=diagnosis,
+        notes=(*notes, *diagnosis.warnings),
+    )
 
 
 def _calibrate_closed_form(
-    G: Array, T_ct: Array, solver: solvers.Solver, *, setup: str, pairing: str, frames: Frames
+    poses: Poses, solver: solvers.Solver, *, pairing: Pairing, frames: Frames
 ) -> Calibration:
-    C = camera_chain(T_ct, setup)
-    diagnostics: dict[str, Any] = {"n_poses": len(G), "solver": solver.name}
+    """One registered closed form on the poses, Y from X for the AX=XB solvers."""
+    G, C = poses.T_base_gripper, poses.C
     if solver.solve_motions is not None:
         result = solver.solve_motions(PoseMotions(G, C, pairing=pairing))
-        X = result.X
-        Y = estimate_Y(G, X, C)
-        diagnostics["pairing"] = pairing
+        X, Y = result.X, estimate_Y(G, result.X, C)
     else:
         assert solver.solve_poses is not None
         result = solver.solve_poses(G, C)
-        X = result.X
         assert result.Y is not None
-        Y = result.Y
-    diagnostics.update(
+        X, Y = result.X, result.Y
+    summary = ClosedFormSummary(
+        solver=solver.name,
+        singular_values=result.singular_values,
         motions_used=result.motions_used,
         motions_excluded=result.motions_excluded,
-        singular_values=result.singular_values,
-        **result.info,
+        pairing=pairing if solver.solve_motions is not None else None,
+        info=dict(result.info),
     )
     return Calibration(
         X=X,
         Y=Y,
-        setup=setup,
+        setup=poses.setup,
         method=solver.name,
         frames=frames,
-        residuals=pose_residuals(G, T_ct, X, Y, setup),
+        residuals=pose_residuals(G, poses.T_cam_target, X, Y, poses.setup),
         inliers=np.ones(len(G), dtype=bool),
-        diagnostics=diagnostics,
         T_base_gripper=G,
-        T_cam_target=T_ct,
+        T_cam_target=poses.T_cam_target,
+        closed_form=summary,
     )
-
-
-#: With the noise estimated from fewer poses than this, the covariance is said to be optimistic
-#: (95% intervals: about 90% coverage at 5 poses, 93% at 10; docs/benchmarks.md).
-FEW_POSES = 10
-FEW_POSES_WARNING = "the noise levels are estimated from only"
-#: Rounds of (inlier test, noise estimate, fit) until the inliers no longer change.
-MAX_INLIER_ROUNDS = 3
 
 
 def inlier_bound(n_poses: int, *, estimated: bool) -> float:
@@ -215,16 +246,211 @@ def _gauge_fixed(X: Array, deficiency: int, axis: Array) -> Array:
     return X
 
 
+@dataclass(frozen=True)
+class _RobustStart:
+    """Steps 1-2: the poses the pre-filter ``flagged`` and its per-pose ``scores`` (radians), the
+    RANSAC ``hypotheses``, and the ``inliers`` of the start (at least 3 poses)."""
+
+    flagged: Mask
+    scores: Array
+    hypotheses: int
+    inliers: Mask
+
+
+@dataclass(frozen=True)
+class _ClosedStart:
+    """Step 3: the start (X0, Y0), what the motions determine, the closed form's figures, the
+    parameters held ``fixed`` in the fits ((k, 12) directions, None when X is determined) and
+    the warning of a documented choice."""
+
+    X0: Array
+    Y0: Array
+    observability: Observability
+    summary: ClosedFormSummary
+    fixed: Array | None
+    warnings: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class _Fitted:
+    """Steps 5-6: the last fit, its noise levels and the final inlier set."""
+
+    fit: Fit
+    model: NoiseModel
+    inliers: Mask
+    fell_back: bool
+
+
+def _robust_start(poses: Poses, seed: int) -> _RobustStart:
+    """Screw-congruence pre-filter (eq. 15), then RANSAC over minimal sets of three poses."""
+    n = len(poses)
+    motions = PoseMotions(poses.T_base_gripper, poses.C)
+    flagged, scores = congruence_outliers(motions)
+    start = ransac(
+        poses.T_base_gripper,
+        poses.T_cam_target,
+        motions,
+        setup=poses.setup,
+        candidates=~flagged,
+        rng=seed,
+    )
+    inliers = start.inliers & ~flagged
+    if inliers.sum() < 3:
+        inliers = start.inliers if start.inliers.sum() >= 3 else np.ones(n, dtype=bool)
+    return _RobustStart(flagged, scores, start.hypotheses, inliers)
+
+
+def _closed_start(poses: Poses, inliers: Mask, strict: bool) -> _ClosedStart:
+    """The dual-quaternion solver on the start's inliers, the degeneracy checked: raise when
+    ``strict``, else the undetermined part fixed by :func:`_gauge_fixed` (and held fixed)."""
+    start = poses.take(inliers)
+    closed = solve_motions(PoseMotions(start.T_base_gripper, start.C), strict=False)
+    deficiency, axis = closed.rank_deficiency, closed.axis
+    X0, fixed = closed.X, None
+    unobservable: list[str] = []
+    warnings: tuple[str, ...] = ()
+    if deficiency:
+        error = degeneracy_error(deficiency, axis)
+        if strict:
+            raise error
+        unobservable = error.unobservable
+        warnings = (f"{error} X is returned with that part fixed by a documented choice.",)
+        X0 = _gauge_fixed(X0, deficiency, axis)
+        # hold the documented choice: X's offset along (and rotation about) the axis
+        fixed = np.zeros((deficiency, 12))
+        fixed[0, 3:6] = axis
+        if deficiency > 1:
+            fixed[1, 0:3] = axis
+    return _ClosedStart(
+        X0=X0,
+        Y0=estimate_Y(start.T_base_gripper, X0, start.C),
+        observability=Observability(deficiency, axis if deficiency else None, tuple(unobservable)),
+        summary=ClosedFormSummary("daniilidis", closed.singular_values),
+        fixed=fixed,
+        warnings=warnings,
+    )
+
+
+def _noise_at(
+    poses: Poses,
+    X: Array,
+    Y: Array,
+    mask: Mask,
+    given: NoiseModel | None,
+    previous: NoiseEstimate | None,
+    fixed: Array | None,
+) -> tuple[NoiseModel, NoiseEstimate | None]:
+    """The noise levels at (X, Y) on the poses of ``mask``: ``given``, or estimated by REML
+    (:func:`~handeye.estimation.noise.estimate_noise`, from the ``previous`` estimate)."""
+    if given is not None:
+        return given, previous
+    estimate = estimate_noise(
+        poses.T_base_gripper[mask],
+        poses.T_cam_target[mask],
+        X,
+        Y,
+        setup=poses.setup,
+        start=previous,
+        fixed=fixed,
+    )
+    return estimate.model, estimate
+
+
+def _fit_on(
+    poses: Poses,
+    mask: Mask,
+    fit_X: Array,
+    fit_Y: Array,
+    model: NoiseModel,
+    loss: Loss,
+    fixed: Array | None,
+) -> Fit:
+    """Maximum likelihood on the absolute poses of ``mask`` from (``fit_X``, ``fit_Y``)."""
+    return fit_maximum_likelihood(
+        poses.T_base_gripper[mask],
+        poses.T_cam_target[mask],
+        fit_X,
+        fit_Y,
+        setup=poses.setup,
+        noise=model,
+        loss=loss,
+        fixed=fixed,
+    )
+
+
+def _fit_with_inlier_test(
+    poses: Poses,
+    robust: _RobustStart,
+    closed: _ClosedStart,
+    given: NoiseModel | None,
+    loss: Loss,
+) -> _Fitted:
+    """Steps 4-6: noise levels at the start; a Cauchy fit on every pose the pre-filter kept
+    (RANSAC only gave the start); then (model-based inlier test within :func:`inlier_bound` on
+    every pose, noise on the inliers, fit with ``loss`` on the inliers) until the inliers no
+    longer change, at most :data:`MAX_INLIER_ROUNDS` times."""
+    n, fixed = len(poses), closed.fixed
+    model, estimate = _noise_at(poses, closed.X0, closed.Y0, robust.inliers, given, None, fixed)
+    kept = ~robust.flagged if np.sum(~robust.flagged) >= 3 else np.ones(n, dtype=bool)
+    fit = _fit_on(poses, kept, closed.X0, closed.Y0, model, "cauchy", fixed)
+    previous: Mask | None = None
+    fell_back = False
+    for _ in range(MAX_INLIER_ROUNDS):
+        bound = inlier_bound(int(kept.sum()), estimated=given is None)
+        distances = chain_mahalanobis(
+            poses.T_base_gripper, poses.T_cam_target, fit.X, fit.Y, setup=poses.setup, noise=model
+        )
+        tested = distances <= bound
+        if tested.sum() < 3:
+            tested, fell_back = np.ones(n, dtype=bool), True
+        if previous is not None and np.array_equal(tested, previous):
+            break
+        previous = tested
+        model, estimate = _noise_at(poses, fit.X, fit.Y, tested, given, estimate, fixed)
+        fit = _fit_on(poses, tested, fit.X, fit.Y, model, loss, fixed)
+    assert previous is not None
+    return _Fitted(fit, model, previous, fell_back)
+
+
+def _undetermined_covariance(covariance: Array, deficiency: int) -> Array:
+    """The (12, 12) covariance with NaN for the parts fixed by choice (not determined)."""
+    covariance = covariance.copy()
+    if deficiency:
+        undetermined = [3, 4, 5, 9, 10, 11] + ([0, 1, 2, 6, 7, 8] if deficiency > 1 else [])
+        covariance[undetermined, :] = np.nan
+        covariance[:, undetermined] = np.nan
+    return covariance
+
+
+def _fit_warnings(fitted: _Fitted, given: NoiseModel | None) -> list[str]:
+    """The warnings of steps 5-6: the inlier test's fallback, few poses for the noise levels,
+    no convergence."""
+    warnings = []
+    if fitted.fell_back:
+        warnings.append("the inlier test kept fewer than 3 poses; all poses were used")
+    n_inliers = int(fitted.inliers.sum())
+    if given is None and n_inliers < FEW_POSES:
+        warnings.append(
+            f"{FEW_POSES_WARNING} {n_inliers} poses, so the reported uncertainty is "
+            "optimistic (in simulation the 95% intervals held the truth "
+            "in about 90% of trials at 5 poses, 93% at 10, 95% from 20): give the noise levels "
+            "(noise=, --noise) if they are known, or add poses"
+        )
+    if not fitted.fit.converged:
+        warnings.append(f"maximum likelihood did not converge: {fitted.fit.message}")
+    return warnings
+
+
 def calibrate_auto(
-    G: Array,
-    T_ct: Array,
+    poses: Poses,
     *,
-    setup: str,
     frames: Frames,
     noise: NoiseModel | None,
-    loss: str,
+    loss: Loss,
     strict: bool,
     seed: int,
+    doctor: Diagnosis | None = None,
+    notes: Sequence[str] = (),
 ) -> Calibration:
     """The ``auto`` pipeline on validated poses.
 
@@ -239,131 +465,42 @@ def calibrate_auto(
        :func:`inlier_bound`) on every pose; noise re-estimated on the inliers; maximum likelihood
        on the inliers with ``loss``; repeated until the inliers no longer change. The covariance
        is that of the last fit.
+
+    ``doctor`` (the convention doctor's report on the poses as given) and ``notes`` (fixes
+    applied, the doctor's warnings) go into the result after the pipeline's own warnings.
     """
-    n = len(G)
-    C = camera_chain(T_ct, setup)
-    warnings: list[str] = []
-    motions = PoseMotions(G, C)
-    flagged, scores = congruence_outliers(motions)
-    start = ransac(G, T_ct, motions, setup=setup, candidates=~flagged, rng=seed)
-    inliers = start.inliers & ~flagged
-    if inliers.sum() < 3:
-        inliers = start.inliers if start.inliers.sum() >= 3 else np.ones(n, dtype=bool)
-    closed = solve_motions(PoseMotions(G[inliers], C[inliers]), strict=False)
-    deficiency, axis = closed.rank_deficiency, closed.axis
-    fixed: Array | None = None
-    unobservable: list[str] = []
-    X0 = closed.X
-    if deficiency:
-        error = degeneracy_error(deficiency, axis)
-        if strict:
-            raise error
-        unobservable = error.unobservable
-        warnings.append(f"{error} X is returned with that part fixed by a documented choice.")
-        X0 = _gauge_fixed(X0, deficiency, axis)
-    Y0 = estimate_Y(G[inliers], X0, C[inliers])
-
-    if deficiency:  # hold the documented choice: X's offset along (and rotation about) the axis
-        fixed = np.zeros((deficiency, 12))
-        fixed[0, 3:6] = axis
-        if deficiency > 1:
-            fixed[1, 0:3] = axis
-    estimate: NoiseEstimate | None = None
-
-    def noise_at(X: Array, Y: Array, mask: NDArray[np.bool_]) -> NoiseModel:
-        nonlocal estimate
-        if noise is not None:
-            return noise
-        estimate = estimate_noise(
-            G[mask], T_ct[mask], X, Y, setup=setup, start=estimate, fixed=fixed
-        )
-        return estimate.model
-
-    model = noise_at(X0, Y0, inliers)
-    # a robust fit on every pose the pre-filter kept: RANSAC only gave the start
-    kept = ~flagged if np.sum(~flagged) >= 3 else np.ones(n, dtype=bool)
-    fit = fit_maximum_likelihood(
-        G[kept], T_ct[kept], X0, Y0, setup=setup, noise=model, loss="cauchy", fixed=fixed
-    )
-    previous: NDArray[np.bool_] | None = None
-    fell_back = False
-    for _ in range(MAX_INLIER_ROUNDS):
-        bound = inlier_bound(int(kept.sum()), estimated=noise is None)
-        tested = chain_mahalanobis(G, T_ct, fit.X, fit.Y, setup=setup, noise=model) <= bound
-        if tested.sum() < 3:
-            tested, fell_back = np.ones(n, dtype=bool), True
-        if previous is not None and np.array_equal(tested, previous):
-            break
-        previous = tested
-        model = noise_at(fit.X, fit.Y, tested)
-        fit = fit_maximum_likelihood(
-            G[tested],
-            T_ct[tested],
-            fit.X,
-            fit.Y,
-            setup=setup,
-            noise=model,
-            loss=loss,
-            fixed=fixed,
-        )
-    assert previous is not None
-    inliers = previous
-    if fell_back:
-        warnings.append("the inlier test kept fewer than 3 poses; all poses were used")
-    if noise is None and inliers.sum() < FEW_POSES:
-        warnings.append(
-            f"{FEW_POSES_WARNING} {int(inliers.sum())} poses, so the reported uncertainty is "
-            "optimistic (in simulation the 95% intervals held the truth "
-            "in about 90% of trials at 5 poses, 93% at 10, 95% from 20): give the noise levels "
-            "(noise=, --noise) if they are known, or add poses"
-        )
-    covariance = fit.covariance.copy()
-    if deficiency:  # the parts fixed by choice are not determined: no standard deviation
-        undetermined = [3, 4, 5, 9, 10, 11] + ([0, 1, 2, 6, 7, 8] if deficiency > 1 else [])
-        covariance[undetermined, :] = np.nan
-        covariance[:, undetermined] = np.nan
-    diagnostics: dict[str, Any] = {
-        "n_poses": n,
-        "n_inliers": int(inliers.sum()),
-        "outliers": np.flatnonzero(~inliers).tolist(),
-        "congruence_outliers": np.flatnonzero(flagged).tolist(),
-        "congruence_scores_deg": np.degrees(scores).tolist(),
-        "ransac_hypotheses": start.hypotheses,
-        "closed_form": {
-            "solver": "daniilidis",
-            "singular_values": closed.singular_values,
-            "rank_deficiency": deficiency,
-            "rotation_axis": axis if deficiency else None,
-        },
-        "unobservable": unobservable,
-        "noise": {"source": "given" if noise is not None else "estimated", **model.to_dict()},
-        "maximum_likelihood": {
-            "iterations": fit.iterations,
-            "converged": fit.converged,
-            "message": fit.message,
-            "cost": fit.cost,
-            "loss": loss,
-        },
-    }
-    if noise is None:
-        diagnostics["noise"]["note"] = (
-            "robot and camera translation noise are not separable from poses alone; their "
-            "combined level is estimated and shown split equally"
-        )
-    if not fit.converged:
-        warnings.append(f"maximum likelihood did not converge: {fit.message}")
+    robust = _robust_start(poses, seed)
+    closed = _closed_start(poses, robust.inliers, strict)
+    fitted = _fit_with_inlier_test(poses, robust, closed, noise, loss)
+    fit, inliers = fitted.fit, fitted.inliers
+    covariance = _undetermined_covariance(fit.covariance, closed.observability.rank_deficiency)
     return Calibration(
         X=fit.X,
         Y=fit.Y,
-        setup=setup,
+        setup=poses.setup,
         method="auto",
         frames=frames,
-        residuals=pose_residuals(G, T_ct, fit.X, fit.Y, setup, inliers),
+        residuals=pose_residuals(
+            poses.T_base_gripper, poses.T_cam_target, fit.X, fit.Y, poses.setup, inliers
+        ),
         inliers=inliers,
-        diagnostics=diagnostics,
-        warnings=warnings,
+        warnings=(*closed.warnings, *_fit_warnings(fitted, noise), *notes),
         covariance_X=covariance[0:6, 0:6],
         covariance_Y=covariance[6:12, 6:12],
-        T_base_gripper=G,
-        T_cam_target=T_ct,
+        T_base_gripper=poses.T_base_gripper,
+        T_cam_target=poses.T_cam_target,
+        doctor=doctor,
+        screening=Screening(
+            n_inliers=int(inliers.sum()),
+            outliers=tuple(int(i) for i in np.flatnonzero(~inliers)),
+            congruence_outliers=tuple(int(i) for i in np.flatnonzero(robust.flagged)),
+            congruence_scores_deg=np.degrees(robust.scores),
+            ransac_hypotheses=robust.hypotheses,
+        ),
+        closed_form=closed.summary,
+        observability=closed.observability,
+        noise=NoiseLevels("given", noise)
+        if noise is not None
+        else NoiseLevels("estimated", fitted.model, NOISE_NOTE),
+        refinement=Refinement(fit.iterations, fit.converged, fit.message, fit.cost, loss),
     )

@@ -3,17 +3,28 @@ diagnostics) and its JSON contract (DESIGN.md), and :class:`Frames` (the user's 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass, field, replace
+from typing import Any, Protocol, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
 from handeye._version import __version__
 from handeye.diagnostics import Residuals
+from handeye.diagnostics.doctor import Diagnosis
 from handeye.geometry import quat_from_matrix
+from handeye.motions import Setup
+from handeye.records import (
+    ClosedFormSummary,
+    CornerRefinement,
+    NoiseLevels,
+    Observability,
+    Refinement,
+    Screening,
+    jsonable,
+)
 
-__all__ = ["Calibration", "Frames"]
+__all__ = ["Calibration", "CalibrationResult", "Frames", "standard_deviations"]
 
 Array = NDArray[np.float64]
 
@@ -27,18 +38,38 @@ class Frames:
     camera: str = "camera"
     target: str = "target"
 
-    def of_X(self, setup: str) -> tuple[str, str]:
+    def of_X(self, setup: Setup) -> tuple[str, str]:
         """(parent, child) of X: gripper->camera (eye-in-hand) or gripper->target."""
         return (self.gripper, self.camera if setup == "eye-in-hand" else self.target)
 
-    def of_Y(self, setup: str) -> tuple[str, str]:
+    def of_Y(self, setup: Setup) -> tuple[str, str]:
         """(parent, child) of Y: base->target (eye-in-hand) or base->camera."""
         return (self.base, self.target if setup == "eye-in-hand" else self.camera)
 
 
+class CalibrationResult(Protocol):
+    """What the report and the exports read of a result, from poses (:class:`Calibration`) or
+    from images (:class:`handeye.vision.ImageCalibration`, which has a Calibration)."""
+
+    @property
+    def calibration(self) -> Calibration:
+        """The pose-level part: X, Y, residuals, covariances, warnings and records."""
+
+    @property
+    def final_fit(self) -> Refinement | None:
+        """The fit that gave X and Y (on the poses, or on the board corners), if any."""
+
+    @property
+    def corner_refinement(self) -> CornerRefinement | None:
+        """The model of a refinement on board corners, if there was one."""
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON contract."""
+
+
 @dataclass(frozen=True)
 class Calibration:
-    """The result of :func:`calibrate`.
+    """The result of :func:`calibrate`, built once and never changed.
 
     Attributes
     ----------
@@ -52,33 +83,102 @@ class Calibration:
         Per-pose residuals of the absolute-pose equation (:mod:`handeye.diagnostics.quality`).
     inliers:
         (n,) poses used in the estimate.
-    diagnostics:
-        Figures of the solve (motions used and excluded, singular values, ...), JSON-ready.
     warnings:
         Human-readable warnings.
-    T_base_gripper, T_cam_target:
-        (n, 4, 4) the poses the calibration was computed from (after any convention fix), for
-        reports and further analysis; not part of the JSON contract.
     covariance_X, covariance_Y:
         (6, 6) covariances in the tangent space, when the method gives them (else ``None``):
         ``X <- (exp([dr]) R_X, t_X + dt)`` with ``(dr, dt)`` in radians and metres, rotations
         about the parent frame's axes (gripper for X, base for Y). Entries are NaN for the parts
         the motions do not determine.
+    T_base_gripper, T_cam_target:
+        (n, 4, 4) the poses the calibration was computed from (after any convention fix), for
+        reports and further analysis; not part of the JSON contract.
+    doctor:
+        The convention doctor's report (``auto``), else None.
+    screening:
+        The robust steps of ``auto`` (outliers, pre-filter, RANSAC), else None.
+    closed_form:
+        The closed-form solve: the method's own, or ``auto``'s start.
+    observability:
+        What the motions determine (``auto``), else None.
+    noise:
+        The noise levels of the fit (``auto``), else None.
+    refinement:
+        The maximum-likelihood fit (``auto``), else None.
     """
 
     X: Array
     Y: Array
-    setup: str
+    setup: Setup
     method: str
     frames: Frames
     residuals: Residuals
     inliers: NDArray[np.bool_]
-    diagnostics: dict[str, Any] = field(default_factory=dict)
-    warnings: list[str] = field(default_factory=list)
+    warnings: tuple[str, ...] = ()
     covariance_X: Array | None = None
     covariance_Y: Array | None = None
     T_base_gripper: Array | None = field(default=None, repr=False)
     T_cam_target: Array | None = field(default=None, repr=False)
+    doctor: Diagnosis | None = field(default=None, repr=False)
+    screening: Screening | None = field(default=None, repr=False)
+    closed_form: ClosedFormSummary | None = field(default=None, repr=False)
+    observability: Observability | None = field(default=None, repr=False)
+    noise: NoiseLevels | None = field(default=None, repr=False)
+    refinement: Refinement | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "warnings", tuple(self.warnings))
+
+    @property
+    def calibration(self) -> Calibration:
+        """Itself: the pose-level part (see :class:`CalibrationResult`)."""
+        return self
+
+    @property
+    def final_fit(self) -> Refinement | None:
+        """The fit that gave X and Y: the maximum likelihood on the poses (``auto``)."""
+        return self.refinement
+
+    @property
+    def corner_refinement(self) -> CornerRefinement | None:
+        """None: no refinement on board corners (see :class:`CalibrationResult`)."""
+        return None
+
+    @property
+    def n_poses(self) -> int:
+        """The number of poses calibrated from."""
+        return len(self.inliers)
+
+    @property
+    def diagnostics(self) -> dict[str, Any]:
+        """The figures of the solve as in the JSON contract (``to_dict()["diagnostics"]``):
+        rendered from the records, read-only (a new dict on each access)."""
+        d: dict[str, Any] = {"n_poses": self.n_poses}
+        if self.screening is not None:
+            d.update(self.screening.to_dict())
+        if self.closed_form is not None and self.observability is None:
+            d.update(self.closed_form.method_dict())
+        if self.closed_form is not None and self.observability is not None:
+            obs = self.observability
+            d["closed_form"] = {
+                "solver": self.closed_form.solver,
+                "singular_values": self.closed_form.singular_values,
+                "rank_deficiency": obs.rank_deficiency,
+                "rotation_axis": obs.axis,
+            }
+        if self.observability is not None:
+            d["unobservable"] = list(self.observability.unobservable)
+        if self.noise is not None:
+            d["noise"] = self.noise.to_dict()
+        if self.refinement is not None:
+            d["maximum_likelihood"] = self.refinement.to_dict()
+        if self.doctor is not None:
+            d["doctor"] = self.doctor.to_dict()
+        return cast(dict[str, Any], jsonable(d))
+
+    def with_warnings(self, *notes: str) -> Calibration:
+        """A copy with ``notes`` appended to the warnings (e.g. fixes applied before)."""
+        return replace(self, warnings=(*self.warnings, *notes))
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON contract of DESIGN.md (keys may be added, never renamed or removed)."""
@@ -99,7 +199,7 @@ class Calibration:
                 },
             },
             "inliers": self.inliers.tolist(),
-            "diagnostics": _jsonable(self.diagnostics),
+            "diagnostics": self.diagnostics,
             "warnings": list(self.warnings),
         }
 
@@ -137,7 +237,9 @@ class Calibration:
         return "\n".join(lines)
 
 
-def _transform_dict(T: Array, parent: str, child: str, cov: Array | None) -> dict[str, Any]:
+def standard_deviations(cov: Array | None) -> tuple[list[float] | None, list[float] | None]:
+    """1-sigma per axis of a (6, 6) tangent covariance: rotation in degrees and translation in
+    millimetres, each None when not given or not determined (a NaN)."""
     std_rot = std_trans = None
     if cov is not None:
         sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
@@ -145,6 +247,11 @@ def _transform_dict(T: Array, parent: str, child: str, cov: Array | None) -> dic
             std_rot = np.degrees(sd[:3]).tolist()
         if np.all(np.isfinite(sd[3:])):
             std_trans = (1e3 * sd[3:]).tolist()
+    return std_rot, std_trans
+
+
+def _transform_dict(T: Array, parent: str, child: str, cov: Array | None) -> dict[str, Any]:
+    std_rot, std_trans = standard_deviations(cov)
     return {
         "parent": parent,
         "child": child,
@@ -154,15 +261,3 @@ def _transform_dict(T: Array, parent: str, child: str, cov: Array | None) -> dic
         "std_rotation_deg": std_rot,
         "std_translation_mm": std_trans,
     }
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    return value

@@ -205,7 +205,7 @@ def run(args: argparse.Namespace) -> int:
         fix_conventions=args.fix_conventions,
         seed=args.seed,
     )
-    calibration.warnings.extend(notes)
+    calibration = calibration.with_warnings(*notes)
     result = calibration.to_dict()
     result["inputs"] = inputs.description
     written = write_outputs(

@@ -124,6 +124,19 @@ class Diagnosis:
     def codes(self) -> list[str]:
         return [f.code for f in self.findings]
 
+    @property
+    def angle_congruence_deg(self) -> float | None:
+        """Median |rotation angle difference| of matched motions (degrees), when computed."""
+        return self.figures.get("angle_congruence_deg")
+
+    @property
+    def translation_scale(self) -> tuple[float, float | None] | None:
+        """The scale between robot and camera translations and its standard deviation, when
+        the units test ran."""
+        if "translation_scale" not in self.figures:
+            return None
+        return self.figures["translation_scale"], self.figures.get("translation_scale_std")
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "findings": [f.to_dict() for f in self.findings],

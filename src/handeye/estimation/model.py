@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 
 from handeye.errors import InputError
 
-__all__ = ["LOSSES", "Loss", "NoiseModel"]
+__all__ = ["LOSSES", "Loss", "NoiseModel", "check_loss"]
 
 Array = NDArray[np.float64]
 
@@ -19,6 +19,13 @@ Array = NDArray[np.float64]
 #: (Gaussian, ``s/2``), Huber or Cauchy (heavy tails).
 Loss = Literal["none", "huber", "cauchy"]
 LOSSES: tuple[Loss, ...] = get_args(Loss)
+
+
+def check_loss(loss: str) -> Loss:
+    """``loss`` as a :data:`Loss` (InputError when it is none)."""
+    if loss not in LOSSES:
+        raise InputError(f"unknown robust loss {loss!r}; expected one of: {', '.join(LOSSES)}")
+    return loss
 
 
 @dataclass(frozen=True)

@@ -30,13 +30,13 @@ import datetime as dt
 import os
 from typing import Any
 
-from handeye.result import Calibration
+from handeye.result import CalibrationResult
 
 __all__ = ["render_report", "write_report"]
 
 
 def render_report(
-    calibration: Calibration,
+    calibration: CalibrationResult,
     *,
     title: str | None = None,
     images: list[dict[str, Any]] | None = None,
@@ -49,8 +49,10 @@ def render_report(
     Parameters
     ----------
     calibration:
-        The result of :func:`handeye.calibrate`. The residual band and the 3-D view need the
-        poses it keeps (``T_base_gripper``, ``T_cam_target``); without them those parts say so.
+        The result of :func:`handeye.calibrate` (a :class:`~handeye.result.Calibration`) or of
+        :func:`handeye.vision.calibrate_from_images`. The residual band and the 3-D view need
+        the poses it keeps (``T_base_gripper``, ``T_cam_target``); without them those parts say
+        so.
     title:
         The page title (default: "Hand-eye calibration (<setup>)").
     images:
@@ -69,11 +71,10 @@ def render_report(
           scaled thumbnail (default: ``intrinsics["image_size"]``, else the PNG's size).
     intrinsics:
         ``{"K": 3x3, "dist": [...], "image_size": [w, h]}`` (the JSON contract), optionally
-        ``"model"`` and ``"rms"``. Default: ``to_dict()["intrinsics"]`` or
-        ``diagnostics["intrinsics"]`` when present.
+        ``"model"`` and ``"rms"``. Default: ``to_dict()["intrinsics"]`` when present.
     reprojection_px:
         ``{"rms": float, "per_image": [float or None, ...]}`` (the JSON contract). Default:
-        ``to_dict()["reprojection_px"]`` or ``diagnostics["reprojection_px"]`` when present.
+        ``to_dict()["reprojection_px"]`` when present.
     generated:
         The time stamp shown (default: now, local time).
 
@@ -96,7 +97,7 @@ def render_report(
 
 def write_report(
     path: str | os.PathLike[str],
-    calibration: Calibration,
+    calibration: CalibrationResult,
     *,
     title: str | None = None,
     images: list[dict[str, Any]] | None = None,

@@ -2,18 +2,24 @@
 
 Every item has a severity (``ok``, ``info``, ``warn``, ``problem``), a one-line title, the detail
 (HTML, escaped here) and, when something is to be done, what to do. The items are built from the
-JSON result (``to_dict()``), so a report says exactly what the result file says.
+result's typed records, the same the JSON result (``to_dict()``) renders, so a report says
+exactly what the result file says.
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
+from handeye.diagnostics.doctor import Finding
+from handeye.records import CornerRefinement, NoiseLevels, Screening
 from handeye.report.markup import esc, number, numbers, significant
 from handeye.report.residuals import Band
+from handeye.result import Calibration, CalibrationResult, standard_deviations
 
 __all__ = ["GOOD", "USABLE", "Item", "Verdict", "diagnostic_items", "noise_ratios", "verdict"]
 
@@ -29,6 +35,8 @@ NOISE_RATIO = 2.0
 #: The median of |e| over its RMS for a 3-D isotropic Gaussian e: sqrt(median chi2(3) / 3).
 CHI3_MEDIAN_OVER_RMS = 0.8881
 SEVERITIES = ("ok", "info", "warn", "problem")
+
+Array = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -53,134 +61,137 @@ class Verdict:
     issues: list[Item]
 
 
-def _hand_eye(result: dict[str, Any]) -> tuple[str, dict[str, Any]]:
-    """The label and block of the hand-eye transform: X eye-in-hand, Y (base->camera) else."""
-    label = "X" if result["setup"] == "eye-in-hand" else "Y"
-    return label, result[label]
+def _hand_eye(cal: Calibration) -> tuple[str, str, Array | None]:
+    """The hand-eye transform: X eye-in-hand, Y (base->camera) else; its label, its name
+    ``T_parent_child`` and its covariance."""
+    if cal.setup == "eye-in-hand":
+        parent, child = cal.frames.of_X(cal.setup)
+        return "X", f"T_{parent}_{child}", cal.covariance_X
+    parent, child = cal.frames.of_Y(cal.setup)
+    return "Y", f"T_{parent}_{child}", cal.covariance_Y
 
 
-def _doctor(result: dict[str, Any]) -> list[Item]:
-    d, warnings = result["diagnostics"], result["warnings"]
-    doctor = d.get("doctor")
+def _doctor(cal: Calibration) -> list[Item]:
+    doctor = cal.doctor
     if doctor is None:
         return [
             Item(
                 "info",
                 "The convention doctor did not run",
-                f"Method <code>{esc(result['method'])}</code> runs the solver alone.",
+                f"Method <code>{esc(cal.method)}</code> runs the solver alone.",
                 "run handeye check --robot FILE --camera FILE (or method auto) to check the "
                 "quaternion order, inverted poses, swapped files and units",
                 "doctor",
             )
         ]
-    items = []
-    for f in doctor.get("findings", []):
-        applied = any(w.startswith(f"applied fix for {f['code']}") for w in warnings)
-        items.append(
-            Item(
-                "warn" if applied else "problem",
-                f"Convention: {f['code']}" + (" (fixed automatically)" if applied else ""),
-                esc(f["message"]),
-                (
-                    f"the fix was applied ({f['fix']}); correct the source data so the next run "
-                    "needs no fix"
-                    if applied
-                    else f["fix"]
-                ),
-                "doctor",
-            )
+    items = [_finding(f, cal.warnings) for f in doctor.findings]
+    if items:
+        return items
+    evidence = []
+    if doctor.angle_congruence_deg is not None:
+        evidence.append(
+            "robot and camera rotate by the same angles in every motion (median difference "
+            f"{number(doctor.angle_congruence_deg, 3)} deg)"
         )
-    if not items:
-        fig = doctor.get("figures", {})
-        evidence = []
-        if "angle_congruence_deg" in fig:
-            evidence.append(
-                "robot and camera rotate by the same angles in every motion (median difference "
-                f"{number(fig['angle_congruence_deg'], 3)} deg)"
-            )
-        if "translation_scale" in fig:
-            scale = number(fig["translation_scale"], 4)
-            scale_sd = number(fig.get("translation_scale_std"), 4)
-            doubt = " but not equal: see the warning" if doctor.get("warnings") else ""
-            evidence.append(
-                f"their translations are in the same units (scale {scale} \u00b1 {scale_sd}, "
-                f"1 = same units{doubt})"
-            )
-        items.append(
-            Item(
-                "ok",
-                "Conventions look right",
-                "The convention doctor found no inverted poses, swapped files, mixed units or "
-                "quaternion order mistakes"
-                + (": " + "; ".join(evidence) if evidence else "")
-                + ".",
-                key="doctor",
-            )
+    if doctor.translation_scale is not None:
+        scale, scale_sd = doctor.translation_scale
+        doubt = " but not equal: see the warning" if doctor.warnings else ""
+        evidence.append(
+            f"their translations are in the same units (scale {number(scale, 4)} \u00b1 "
+            f"{number(scale_sd, 4)}, 1 = same units{doubt})"
         )
-    return items
+    return [
+        Item(
+            "ok",
+            "Conventions look right",
+            "The convention doctor found no inverted poses, swapped files, mixed units or "
+            "quaternion order mistakes" + (": " + "; ".join(evidence) if evidence else "") + ".",
+            key="doctor",
+        )
+    ]
 
 
-def _outliers(result: dict[str, Any]) -> list[Item]:
-    d = result["diagnostics"]
-    inliers = np.asarray(result["inliers"], dtype=bool)
-    n = len(inliers)
-    outliers = [int(i) for i in np.flatnonzero(~inliers)]
-    flagged = set(d.get("congruence_outliers", []))
-    scores = d.get("congruence_scores_deg") or []
-    typical = float(np.median(scores)) if scores else float("nan")
-    rot = result["residuals"]["rotation_deg"]["per_pose"]
-    trans = result["residuals"]["translation_mm"]["per_pose"]
-    items = []
-    if outliers:
-        rows = []
-        for i in outliers:
-            if i in flagged:
-                why = (
-                    "screw-congruence pre-filter: the robot and camera motions through this pose "
-                    f"disagree by {number(scores[i], 2)} deg (median over its pairs; typical pose "
-                    f"{number(typical, 3)} deg), which no X can explain"
-                )
-            else:
-                why = (
-                    "model-based test: its residual lies beyond the chi-square(6) 99.9% bound of "
-                    "the noise model"
-                )
-            rows.append(
-                f"<tr><td>{i}</td><td>{number(rot[i], 3)}</td><td>{number(trans[i], 2)}</td>"
-                f"<td>{esc(why)}</td></tr>"
-            )
-        share = len(outliers) / n
-        table = (
-            '<table class="list"><tr><th>pose</th><th>rotation (deg)</th>'
-            f"<th>translation (mm)</th><th>why</th></tr>{''.join(rows)}</table>"
+def _finding(f: Finding, warnings: Sequence[str]) -> Item:
+    """A convention mistake, fixed automatically (a warning says so) or not."""
+    applied = any(w.startswith(f"applied fix for {f.code}") for w in warnings)
+    return Item(
+        "warn" if applied else "problem",
+        f"Convention: {f.code}" + (" (fixed automatically)" if applied else ""),
+        esc(f.message),
+        (
+            f"the fix was applied ({f.fix}); correct the source data so the next run needs no fix"
+            if applied
+            else f.fix
+        ),
+        "doctor",
+    )
+
+
+def _why_outlier(i: int, screening: Screening | None) -> str:
+    """Why pose ``i`` is an outlier: the pre-filter (with its figures) or the inlier test."""
+    if screening is not None and i in screening.congruence_outliers:
+        scores = screening.congruence_scores_deg
+        typical = float(np.median(scores)) if len(scores) else float("nan")
+        return (
+            "screw-congruence pre-filter: the robot and camera motions through this pose "
+            f"disagree by {number(float(scores[i]), 2)} deg (median over its pairs; typical pose "
+            f"{number(typical, 3)} deg), which no X can explain"
         )
+    return (
+        "model-based test: its residual lies beyond the chi-square(6) 99.9% bound of the noise "
+        "model"
+    )
+
+
+def _outlier_table(cal: Calibration, outliers: list[int]) -> str:
+    """One row per outlier: its residuals and why it was set aside."""
+    rot, trans = cal.residuals.rotation_deg, cal.residuals.translation_mm
+    rows = "".join(
+        f"<tr><td>{i}</td><td>{number(float(rot[i]), 3)}</td>"
+        f"<td>{number(float(trans[i]), 2)}</td><td>{esc(_why_outlier(i, cal.screening))}</td></tr>"
+        for i in outliers
+    )
+    return (
+        '<table class="list"><tr><th>pose</th><th>rotation (deg)</th>'
+        f"<th>translation (mm)</th><th>why</th></tr>{rows}</table>"
+    )
+
+
+def _outlier_item(cal: Calibration, outliers: list[int]) -> Item:
+    """The outliers, why each, and what to do (a systematic cause when they are many)."""
+    n = len(cal.inliers)
+    action = (
+        "check these poses: a wrong board detection (mirrored, partial or blurred), a robot "
+        "pose paired with the wrong image (timing), or the robot still moving; re-take or "
+        "remove them (the result above already leaves them out)"
+    )
+    severity, share = "warn", len(outliers) / n
+    if share > OUTLIER_SHARE:
+        severity = "problem"
+        given = cal.noise is not None and cal.noise.source == "given"
         action = (
-            "check these poses: a wrong board detection (mirrored, partial or blurred), a robot "
-            "pose paired with the wrong image (timing), or the robot still moving; re-take or "
-            "remove them (the result above already leaves them out)"
+            f"{100 * share:.0f}% of the poses are outliers: look for a systematic cause (a "
+            "time offset between robot and camera, wrong intrinsics, a loose mount"
+            + ("; or the given noise levels are too small" if given else "")
+            + ") before trusting the result; then "
+            + action
         )
-        severity = "warn"
-        if share > OUTLIER_SHARE:
-            severity = "problem"
-            given = (d.get("noise") or {}).get("source") == "given"
-            action = (
-                f"{100 * share:.0f}% of the poses are outliers: look for a systematic cause (a "
-                "time offset between robot and camera, wrong intrinsics, a loose mount"
-                + ("; or the given noise levels are too small" if given else "")
-                + ") before trusting the result; then "
-                + action
-            )
-        items.append(
-            Item(
-                severity,
-                f"{len(outliers)} of {n} poses set aside as outliers",
-                f"Poses (0-based) left out of the estimate, and why:{table}",
-                action,
-                "outliers",
-            )
-        )
+    return Item(
+        severity,
+        f"{len(outliers)} of {n} poses set aside as outliers",
+        f"Poses (0-based) left out of the estimate, and why:{_outlier_table(cal, outliers)}",
+        action,
+        "outliers",
+    )
+
+
+def _outliers(cal: Calibration) -> list[Item]:
+    outliers = [int(i) for i in np.flatnonzero(~cal.inliers)]
+    if outliers:
+        items = [_outlier_item(cal, outliers)]
     else:
-        items.append(Item("ok", f"No outliers: all {n} poses are used", key="outliers"))
+        items = [Item("ok", f"No outliers: all {len(cal.inliers)} poses are used", key="outliers")]
+    flagged = set(cal.screening.congruence_outliers) if cal.screening is not None else set()
     readmitted = sorted(flagged - set(outliers))
     if readmitted:
         items.append(
@@ -195,27 +206,36 @@ def _outliers(result: dict[str, Any]) -> list[Item]:
     return items
 
 
-def _observability(result: dict[str, Any]) -> list[Item]:
-    d = result["diagnostics"]
-    closed = d.get("closed_form") or {}
-    singular = closed.get("singular_values", d.get("singular_values"))
-    sv = ""
-    if singular:
-        sv = (
-            f"Singular values of the dual-quaternion solver's matrix: [{numbers(singular, 4)}]. "
-            "The two smallest carry the solution (they measure noise); a third near zero means "
-            "degenerate motion."
-        )
-        if len(singular) >= 7 and singular[6] > 0:
-            sv += f" Margin s6/s7 = {number(singular[5] / singular[6], 1)} (large is good)."
-    unobservable = d.get("unobservable") or []
-    if not unobservable:
+def _singular_values_text(cal: Calibration) -> str:
+    """The closed form's singular values and their margin, in words ("" without them)."""
+    closed = cal.closed_form
+    if closed is None or closed.singular_values is None or not len(closed.singular_values):
+        return ""
+    singular = [float(v) for v in closed.singular_values]
+    sv = (
+        f"Singular values of the dual-quaternion solver's matrix: [{numbers(singular, 4)}]. "
+        "The two smallest carry the solution (they measure noise); a third near zero means "
+        "degenerate motion."
+    )
+    if len(singular) >= 7 and singular[6] > 0:
+        sv += f" Margin s6/s7 = {number(singular[5] / singular[6], 1)} (large is good)."
+    return sv
+
+
+def _observability(cal: Calibration) -> list[Item]:
+    sv = _singular_values_text(cal)
+    obs = cal.observability
+    if obs is None or not obs.unobservable:
         return [
             Item("ok", "The motions determine X and Y completely", esc(sv), key="observability")
         ]
-    axis = closed.get("rotation_axis")
-    where = f" (direction [{numbers(axis, 3)}] in the gripper frame)" if axis else ""
-    if closed.get("rank_deficiency", len(unobservable)) > 1:
+    unobservable = list(obs.unobservable)
+    where = (
+        f" (direction [{numbers(obs.axis.tolist(), 3)}] in the gripper frame)"
+        if obs.axis is not None
+        else ""
+    )
+    if obs.rank_deficiency > 1:
         action = (
             "add motions that rotate about other axes, at other positions (move more than one "
             "joint); until then X's rotation about that line and its offset along it are a "
@@ -241,41 +261,42 @@ def _observability(result: dict[str, Any]) -> list[Item]:
     ]
 
 
-def _noise(result: dict[str, Any], band: Band | None) -> list[Item]:
-    noise = result["diagnostics"].get("noise")
-    if not noise:
+def _noise_table(noise: NoiseLevels) -> str:
+    """The levels, 1-sigma per axis, in degrees and millimetres."""
+    m = noise.model
+    return (
+        '<table class="list"><tr><th></th><th>rotation (deg)</th><th>translation (mm)</th></tr>'
+        f"<tr><th>robot</th><td>{significant(float(np.degrees(m.robot_rotation)))}</td>"
+        f"<td>{significant(1e3 * m.robot_translation)}</td></tr>"
+        f"<tr><th>camera</th><td>{significant(float(np.degrees(m.camera_rotation)))}</td>"
+        f"<td>{significant(1e3 * m.camera_translation)}</td></tr></table>"
+    )
+
+
+def _noise(result: CalibrationResult, band: Band | None) -> list[Item]:
+    cal = result.calibration
+    noise = cal.noise
+    if noise is None:
         return [
             Item(
                 "info",
                 "No noise model",
-                f"Method <code>{esc(result['method'])}</code> uses no noise levels: there is no "
+                f"Method <code>{esc(cal.method)}</code> uses no noise levels: there is no "
                 "expected band in the charts and no uncertainty.",
                 "use method auto for noise levels, uncertainty and outlier tests",
                 "noise",
             )
         ]
-    source = noise.get("source", "given")
-    refinement = result["diagnostics"].get("refinement")
-    if refinement is not None:
-        return [_corner_model(refinement)]
-    table = (
-        '<table class="list"><tr><th></th><th>rotation (deg)</th><th>translation (mm)</th></tr>'
-        f"<tr><th>robot</th><td>{significant(noise['robot_rotation_deg'])}</td>"
-        f"<td>{significant(noise['robot_translation_mm'])}</td></tr>"
-        f"<tr><th>camera</th><td>{significant(noise['camera_rotation_deg'])}</td>"
-        f"<td>{significant(noise['camera_translation_mm'])}</td></tr></table>"
-    )
-    detail = (
-        f"Noise levels ({'estimated from the data' if source == 'estimated' else 'given'}; "
-        f"1\u03c3 per axis):{table}"
-    )
-    if noise.get("note"):
-        detail += f'<p class="note">Note: {esc(noise["note"])}.</p>'
-    items = []
+    if result.corner_refinement is not None:
+        return [_corner_model(result.corner_refinement)]
+    origin = "estimated from the data" if noise.source == "estimated" else "given"
+    detail = f"Noise levels ({origin}; 1\u03c3 per axis):{_noise_table(noise)}"
+    if noise.note:
+        detail += f'<p class="note">Note: {esc(noise.note)}.</p>'
     severity, action = "info", None
-    title = f"Noise levels {'estimated from the data' if source == 'estimated' else 'given'}"
-    if band is not None and source != "estimated":
-        ratios = noise_ratios(result, band)
+    title = f"Noise levels {origin}"
+    if band is not None and noise.source != "estimated":
+        ratios = noise_ratios(cal, band)
         detail += (
             f"<p>The residuals are {number(ratios[0], 2)} (rotation) and "
             f"{number(ratios[1], 2)} (translation) times what these levels predict (medians "
@@ -293,27 +314,26 @@ def _noise(result: dict[str, Any], band: Band | None) -> list[Item]:
         elif max(ratios) < 1.0 / NOISE_RATIO:
             title += ", and larger than the residuals suggest"
             action = "the uncertainty of X and Y is pessimistic; give smaller levels if known"
-    items.append(Item(severity, title, detail, action, "noise"))
-    return items
+    return [Item(severity, title, detail, action, "noise")]
 
 
-def _corner_model(refinement: dict[str, Any]) -> Item:
+def _corner_model(refinement: CornerRefinement) -> Item:
     """The noise model of a refinement on board corners (``calibrate_from_images``)."""
-    robot = refinement.get("robot_model", "fixed")
-    if robot == "fixed":
+    rot, trans = refinement.robot_rotation_sigma, refinement.robot_translation_sigma
+    if refinement.robot_model == "fixed" or rot is None or trans is None:
         robot_text = "the robot poses held as measured"
     else:
         robot_text = (
             "the robot poses as measurements with "
-            f"{significant(refinement['robot_rotation_sigma_deg'])} deg and "
-            f"{significant(refinement['robot_translation_sigma_mm'])} mm 1\u03c3 per axis"
+            f"{significant(math.degrees(rot))} deg and "
+            f"{significant(1e3 * trans)} mm 1\u03c3 per axis"
         )
-    intrinsics = "refined with X and Y" if refinement.get("refine_intrinsics") else "held"
+    intrinsics = "refined with X and Y" if refinement.refine_intrinsics else "held"
     return Item(
         "info",
         "Refined on the board corners",
         f"X and Y minimise the corners' reprojection error through the robot chain "
-        f"({significant(refinement['pixel_sigma'])} px 1\u03c3 per coordinate), with "
+        f"({significant(refinement.pixel_sigma)} px 1\u03c3 per coordinate), with "
         f"{robot_text} and the intrinsics {intrinsics}. The model is in pixels, so the residual "
         "charts carry no pose-level band; the images section shows the corner error per image.",
         None,
@@ -321,35 +341,35 @@ def _corner_model(refinement: dict[str, Any]) -> Item:
     )
 
 
-def noise_ratios(result: dict[str, Any], band: Band) -> tuple[float, float]:
+def noise_ratios(cal: Calibration, band: Band) -> tuple[float, float]:
     """Rotation and translation residuals over the ones the noise model predicts, robustly:
     ``median(r_i / rms_i) / CHI3_MEDIAN_OVER_RMS`` over every pose (1 when the levels fit)."""
-    res = result["residuals"]
     pairs = (
-        (res["rotation_deg"]["per_pose"], band.expected_rotation_deg),
-        (res["translation_mm"]["per_pose"], band.expected_translation_mm),
+        (cal.residuals.rotation_deg, band.expected_rotation_deg),
+        (cal.residuals.translation_mm, band.expected_translation_mm),
     )
-    rot, trans = (float(np.median(np.asarray(r) / e) / CHI3_MEDIAN_OVER_RMS) for r, e in pairs)
+    rot, trans = (float(np.median(r / e) / CHI3_MEDIAN_OVER_RMS) for r, e in pairs)
     return rot, trans
 
 
-def _fit(result: dict[str, Any]) -> list[Item]:
-    ml = result["diagnostics"].get("maximum_likelihood")
+def _fit(result: CalibrationResult) -> list[Item]:
+    ml = result.final_fit
+    method = result.calibration.method
     if ml is None:
         return [
             Item(
                 "info",
-                f"Closed-form solution only (method {result['method']})",
+                f"Closed-form solution only (method {method})",
                 "No refinement, outlier test or uncertainty: this result is for comparing solvers.",
                 "use method auto for the statistically optimal estimate and its uncertainty",
                 "fit",
             )
         ]
     detail = (
-        f"{int(ml['iterations'])} iteration(s), loss <code>{esc(ml['loss'])}</code>, final cost "
-        f"{number(ml['cost'], 3)}: {esc(ml['message'])}."
+        f"{int(ml.iterations)} iteration(s), loss <code>{esc(ml.loss)}</code>, final cost "
+        f"{number(ml.cost, 3)}: {esc(ml.message)}."
     )
-    if ml["converged"]:
+    if ml.converged:
         return [Item("ok", "Maximum likelihood converged", detail, key="fit")]
     return [
         Item(
@@ -362,16 +382,16 @@ def _fit(result: dict[str, Any]) -> list[Item]:
     ]
 
 
-def _precision(result: dict[str, Any]) -> tuple[str, str]:
+def _precision(cal: Calibration) -> tuple[str, str]:
     """How well the hand-eye transform is known: a level (``ok`` within :data:`GOOD`, ``info``
     within :data:`USABLE` or without uncertainty from the method, ``warn`` beyond, ``problem``
     when not determined) and the words for it."""
-    label, block = _hand_eye(result)
-    name = f"{label} (T_{block['parent']}_{block['child']})"
-    rot, trans = block.get("std_rotation_deg"), block.get("std_translation_mm")
+    label, transform, covariance = _hand_eye(cal)
+    name = f"{label} ({transform})"
+    rot, trans = standard_deviations(covariance)
     if rot is None or trans is None:
-        if result["method"] != "auto":
-            return "info", f"no uncertainty from method {result['method']}"
+        if cal.method != "auto":
+            return "info", f"no uncertainty from method {cal.method}"
         return "problem", f"{name} is not fully determined"
     worst = (max(rot), max(trans))
     words = (
@@ -385,13 +405,14 @@ def _precision(result: dict[str, Any]) -> tuple[str, str]:
     return "warn", words
 
 
-def _precision_items(result: dict[str, Any]) -> list[Item]:
-    level, words = _precision(result)
-    if level == "problem" or result["method"] != "auto":
+def _precision_items(result: CalibrationResult) -> list[Item]:
+    cal = result.calibration
+    level, words = _precision(cal)
+    if level == "problem" or cal.method != "auto":
         return []  # said by the observability and fit items
     fit = (
         "the refinement on the board corners"
-        if "refinement" in result["diagnostics"]
+        if result.corner_refinement is not None
         else "the maximum-likelihood fit at the noise levels below"
     )
     detail = (
@@ -412,30 +433,30 @@ def _precision_items(result: dict[str, Any]) -> list[Item]:
     return [Item(level, f"Precision: {words}", detail, key="precision")]
 
 
-def diagnostic_items(result: dict[str, Any], band: Band | None) -> list[Item]:
-    """The diagnostics of a JSON result, in reading order."""
+def diagnostic_items(result: CalibrationResult, band: Band | None) -> list[Item]:
+    """The diagnostics of a result, in reading order."""
+    cal = result.calibration
     return [
         *_precision_items(result),
-        *_doctor(result),
-        *_outliers(result),
-        *_observability(result),
+        *_doctor(cal),
+        *_outliers(cal),
+        *_observability(cal),
         *_noise(result, band),
         *_fit(result),
     ]
 
 
-def verdict(result: dict[str, Any], items: list[Item]) -> Verdict:
+def verdict(cal: Calibration, items: list[Item]) -> Verdict:
     """The header's summary of the diagnostic ``items``: problems and warnings first (they are
     the ``issues``), then the residuals and the precision of the hand-eye transform."""
-    res = result["residuals"]
+    res = cal.residuals
     residuals = (
-        f"residuals {number(res['rotation_deg']['rms'], 3)} deg / "
-        f"{number(res['translation_mm']['rms'], 2)} mm RMS over "
-        f"{int(np.sum(result['inliers']))} poses"
+        f"residuals {number(res.rotation_rms_deg, 3)} deg / "
+        f"{number(res.translation_rms_mm, 2)} mm RMS over {int(np.sum(cal.inliers))} poses"
     )
-    precision_level, precision = _precision(result)
+    precision_level, precision = _precision(cal)
     issues = [i for i in items if i.severity in ("warn", "problem")]
-    levels = [i.severity for i in issues] + (["warn"] if result["warnings"] else [])
+    levels = [i.severity for i in issues] + (["warn"] if cal.warnings else [])
     level = max(levels, key=SEVERITIES.index, default="ok")
     if level == "problem":
         first = next(i for i in issues if i.severity == "problem")
@@ -445,8 +466,8 @@ def verdict(result: dict[str, Any], items: list[Item]) -> Verdict:
         )
     elif level == "warn":
         headline = "Usable, with warnings" + (f": {issues[0].title}" if issues else "")
-    elif result["method"] != "auto":
-        headline, level = f"Closed-form calibration (method {result['method']})", "info"
+    elif cal.method != "auto":
+        headline, level = f"Closed-form calibration (method {cal.method})", "info"
     elif precision_level == "ok":
         headline = "Good calibration"
     else:

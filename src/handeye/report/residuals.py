@@ -27,10 +27,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from handeye.estimation.likelihood import chain_residual_model
-from handeye.estimation.model import NoiseModel
 from handeye.report.markup import esc, number
 from handeye.report.svg import c, nice_ticks, points
-from handeye.result import Calibration
+from handeye.result import Calibration, CalibrationResult
 
 __all__ = ["Band", "expected_band", "residual_chart", "residuals_section"]
 
@@ -73,22 +72,18 @@ def _length_quantile(S: Array) -> Array:
     return np.sqrt(tr2 / tr * _chi2_quantile(nu))
 
 
-def expected_band(calibration: Calibration) -> Band | None:
+def expected_band(result: CalibrationResult) -> Band | None:
     """The noise band of the charts, or None without a noise model or the poses (or with
     levels that give no positive, finite band). A calibration refined on board corners has
     none: its model is in pixels, and the pose-level levels of its start do not describe the
     residuals of the refined X and Y."""
-    noise = calibration.diagnostics.get("noise")
+    calibration = result.calibration
     G, T = calibration.T_base_gripper, calibration.T_cam_target
-    if not noise or G is None or T is None or "refinement" in calibration.diagnostics:
+    if calibration.noise is None or G is None or T is None:
         return None
-    model = NoiseModel.from_degrees_mm(
-        noise["robot_rotation_deg"],
-        noise["robot_translation_mm"],
-        noise["camera_rotation_deg"],
-        noise["camera_translation_mm"],
-    )
-    s = model.as_array()
+    if result.corner_refinement is not None:
+        return None
+    s = calibration.noise.model.as_array()
     _, A, _, _ = chain_residual_model(G, T, calibration.X, calibration.Y, calibration.setup)
     AAt = s[0] ** 2 * (A @ np.swapaxes(A, -1, -2))
     S_rot = AAt[:, :3, :3] + s[2] ** 2 * np.eye(3)

@@ -10,6 +10,7 @@ import numpy as np
 
 from handeye.io.exports import rpy_from_matrix
 from handeye.report.markup import NOT_DETERMINED, esc, number, numbers
+from handeye.result import Calibration
 
 __all__ = ["RPY_CONVENTION", "roles", "transform_card", "undetermined_reason"]
 
@@ -29,17 +30,17 @@ def roles(setup: str) -> tuple[str, str]:
     )
 
 
-def undetermined_reason(result: dict[str, Any]) -> str:
+def undetermined_reason(cal: Calibration) -> str:
     """Why a standard deviation is null: the unobservable parts, else the method."""
-    unobservable = result["diagnostics"].get("unobservable") or []
+    unobservable = list(cal.observability.unobservable) if cal.observability else []
     if unobservable:
         return (
             "the motions leave the "
             + " and the ".join(unobservable)
             + " undetermined (all rotation axes are parallel)"
         )
-    if result["method"] != "auto":
-        return f"method {result['method']} gives no uncertainty; method auto does"
+    if cal.method != "auto":
+        return f"method {cal.method} gives no uncertainty; method auto does"
     return "the fit gave no covariance"
 
 

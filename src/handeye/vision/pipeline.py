@@ -47,7 +47,7 @@ import math
 import os
 from collections import Counter
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -55,7 +55,7 @@ import numpy.typing as npt
 from numpy.typing import NDArray
 
 from handeye.calibration import FEW_POSES_WARNING
-from handeye.diagnostics.quality import pose_residuals, predicted_camera_poses
+from handeye.diagnostics.quality import pose_residuals
 from handeye.errors import InputError
 from handeye.estimation.reprojection import (
     Corners,
@@ -63,13 +63,21 @@ from handeye.estimation.reprojection import (
     chain_reprojection,
     refine_reprojection,
 )
-from handeye.geometry.camera import project
+from handeye.poses import check_setup
 from handeye.result import Calibration, Frames
 from handeye.validation import check_transforms
 from handeye.vision.boards import AutoChessboard, Board, parse_board
 from handeye.vision.detection import Detection, detect_board, list_images, resolve_board
 from handeye.vision.intrinsics import Intrinsics, calibrate_intrinsics, read_intrinsics
 from handeye.vision.pnp import PoseCandidate, pose_candidates, refine_pose, reorder_corners
+from handeye.vision.result import (
+    CameraRecord,
+    ImageCalibration,
+    ImageRecord,
+    SelectionSummary,
+    corner_fit,
+    corner_refinement,
+)
 from handeye.vision.selection import select_candidates
 
 __all__ = [
@@ -94,192 +102,6 @@ GROSS_FACTOR = 10.0
 #: ... and more than this fraction of the board's size (the RMS distance of its corners from
 #: their centre).
 GROSS_FRACTION = 0.1
-
-
-@dataclass(frozen=True, eq=False)
-class ImageRecord:
-    """What became of one image.
-
-    Attributes
-    ----------
-    name, path:
-        The image file.
-    T_base_gripper:
-        (4, 4) the robot pose it pairs with.
-    used:
-        Whether its corners are in the calibration.
-    reason:
-        Why not ("" when used).
-    corners:
-        Number of detected corners.
-    ordering_deg, ippe_solution:
-        The chosen candidate: its corner ordering (degrees from the detected one) and IPPE
-        solution index (None without a chosen candidate).
-    candidates:
-        Number of pose candidates (and how many were eligible, see
-        :mod:`handeye.vision.selection`).
-    pnp_rms_px:
-        Reprojection RMS of the chosen candidate's own pose (pixels).
-    chain_rms_px:
-        RMS of its corners projected through the robot chain (pixels): the fit for a used image,
-        a prediction for one left out.
-    consistency_mm:
-        RMS distance of the board's corners between the chosen pose and the pose-based start's
-        chain prediction (millimetres).
-    T_cam_target:
-        (4, 4) the chosen candidate's pose, or None.
-    ids, image_points:
-        The detected corners in the chosen ordering (ids into ``board.object_points``).
-    """
-
-    name: str
-    path: str
-    T_base_gripper: Array
-    used: bool
-    reason: str = ""
-    corners: int = 0
-    ordering_deg: int | None = None
-    ippe_solution: int | None = None
-    candidates: int = 0
-    eligible: int = 0
-    pnp_rms_px: float = math.nan
-    chain_rms_px: float = math.nan
-    consistency_mm: float = math.nan
-    T_cam_target: Array | None = field(default=None, repr=False)
-    ids: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64), repr=False)
-    image_points: Array = field(default_factory=lambda: np.zeros((0, 2)), repr=False)
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready (NaN as null)."""
-
-        def num(x: float) -> float | None:
-            return None if math.isnan(x) else float(x)
-
-        return {
-            "name": self.name,
-            "used": self.used,
-            "reason": self.reason or None,
-            "corners": self.corners,
-            "ordering_deg": self.ordering_deg,
-            "ippe_solution": self.ippe_solution,
-            "candidates": self.candidates,
-            "eligible_candidates": self.eligible,
-            "pnp_rms_px": num(self.pnp_rms_px),
-            "chain_rms_px": num(self.chain_rms_px),
-            "consistency_mm": num(self.consistency_mm),
-        }
-
-
-@dataclass(frozen=True)
-class ImageCalibration(Calibration):
-    """A :class:`~handeye.result.Calibration` from images, with the camera and every image.
-
-    The Calibration's poses (``T_base_gripper``, ``T_cam_target``, ``residuals``, ``inliers``) are
-    those of the used images, in order; ``covariance_X``/``covariance_Y`` are the refinement's
-    (with the robot fixed they count the corners' error alone). ``to_dict()`` adds the keys of
-    DESIGN.md: ``intrinsics``, ``reprojection_px`` and ``images``.
-
-    Attributes
-    ----------
-    intrinsics:
-        The camera used in the end (refined through the chain when ``intrinsics_refined``).
-    initial_intrinsics:
-        The camera before the refinement: given, or calibrated from the images.
-    intrinsics_source:
-        ``"given"`` or ``"calibrated"`` (from these images).
-    intrinsics_refined:
-        Whether the refinement estimated the intrinsics too.
-    board:
-        The board's SPEC (resolved).
-    images:
-        One :class:`ImageRecord` per image, in order.
-    reprojection_rms_px:
-        Corner RMS through the robot chain over the used images.
-    fit:
-        The refinement, when there was one.
-    """
-
-    intrinsics: Intrinsics | None = None
-    initial_intrinsics: Intrinsics | None = None
-    intrinsics_source: str = ""
-    intrinsics_refined: bool = False
-    board: str = ""
-    images: tuple[ImageRecord, ...] = ()
-    reprojection_rms_px: float = math.nan
-    fit: ReprojectionFit | None = field(default=None, repr=False)
-
-    @property
-    def used(self) -> NDArray[np.bool_]:
-        """(n_images,) which images are in the calibration."""
-        return np.array([r.used for r in self.images], dtype=bool)
-
-    def predicted_corners(self, index: int, ids: npt.ArrayLike | None = None) -> Array:
-        """Pixels (k, 2) of the board's corners ``ids`` (default: those detected in the image,
-        else all) in image ``index``, projected through the robot chain from its measured robot
-        pose; NaN for corners behind the camera."""
-        assert self.intrinsics is not None
-        record = self.images[index]
-        board = parse_board(self.board)
-        if ids is None:
-            ids = record.ids if len(record.ids) else board.ids
-        o = board.object_points[np.asarray(ids, dtype=np.int64)]
-        P = predicted_camera_poses(record.T_base_gripper[None], self.X, self.Y, self.setup)[0]
-        p = o @ P[:3, :3].T + P[:3, 3]
-        uv = project(np.where(p[:, 2:] > 0, p, 1.0), self.intrinsics.K, self.intrinsics.dist)
-        return np.where(p[:, 2:] > 0, uv, np.nan)
-
-    def to_dict(self) -> dict[str, Any]:
-        """The JSON contract with the image fields (DESIGN.md)."""
-        d = super().to_dict()
-        assert self.intrinsics is not None
-        intrinsics = self.intrinsics.to_dict()
-        calibrated = self.initial_intrinsics
-        intrinsics.update(
-            rms=calibrated.rms if calibrated is not None else None,
-            source=self.intrinsics_source,
-            refined_through_chain=self.intrinsics_refined,
-        )
-        if self.intrinsics_refined and calibrated is not None:
-            intrinsics["before_refinement"] = {
-                "K": calibrated.K.tolist(),
-                "dist": calibrated.dist.tolist(),
-            }
-        d["intrinsics"] = intrinsics
-        per_image = [r.chain_rms_px if r.used else None for r in self.images]
-        d["reprojection_px"] = {
-            "rms": self.reprojection_rms_px,
-            "per_image": per_image,
-            "corners": int(sum(r.corners for r in self.images if r.used)),
-            "measure": "board corners projected through the robot chain with the measured "
-            "robot poses",
-        }
-        d["board"] = self.board
-        d["images"] = [r.to_dict() for r in self.images]
-        return d
-
-    def __str__(self) -> str:
-        lines = super().__str__().splitlines()
-        at = next((k for k, line in enumerate(lines) if line.startswith("  warning:")), len(lines))
-        extra = []
-        if self.intrinsics is not None:
-            i, c = self.intrinsics, self.initial_intrinsics
-            origin = (
-                f"calibrated from the images, RMS {c.rms:.3f} px"
-                if self.intrinsics_source == "calibrated" and c is not None and c.rms is not None
-                else self.intrinsics_source
-            )
-            refined = "; refined through the chain" if self.intrinsics_refined else ""
-            extra.append(
-                f"  intrinsics ({i.model}, {origin}{refined}): fx {i.fx:.2f}, fy {i.fy:.2f}, "
-                f"cx {i.cx:.2f}, cy {i.cy:.2f} px, {i.image_size[0]}x{i.image_size[1]}"
-            )
-        used = [r for r in self.images if r.used]
-        extra.append(
-            f"  corners through the robot chain: RMS {self.reprojection_rms_px:.3f} px over "
-            f"{len(used)} of {len(self.images)} images ({sum(r.corners for r in used)} corners)"
-        )
-        extra.extend(f"  not used: {r.name} ({r.reason})" for r in self.images if not r.used)
-        return "\n".join(lines[:at] + extra + lines[at:])
 
 
 def iter_detections(
@@ -581,33 +403,32 @@ def calibrate_from_images(
         more = f" and {len(not_used) - 5} more" if len(not_used) > 5 else ""
         warnings.insert(0, f"{len(not_used)} of {n} images not used: {names}{more}")
     return ImageCalibration(
-        X=X,
-        Y=Y,
-        setup=setup,
-        method=method,
-        frames=frames or Frames(),
-        residuals=pose_residuals(G, T, X, Y, setup),
-        inliers=np.ones(len(G), dtype=bool),
-        diagnostics=_diagnostics(
+        calibration=replace(
             start,
-            selection,
-            fit,
-            {"robot_noise": robot_noise, "loss": loss, "refine_intrinsics": refine_intrinsics},
-            selection_table,
-            (G, corners, setup),
+            X=X,
+            Y=Y,
+            setup=check_setup(setup),
+            method=method,
+            frames=frames or Frames(),
+            residuals=pose_residuals(G, T, X, Y, setup),
+            inliers=np.ones(len(G), dtype=bool),
+            warnings=tuple(warnings),
+            covariance_X=covariance_X,
+            covariance_Y=covariance_Y,
+            T_base_gripper=G,
+            T_cam_target=T,
         ),
-        warnings=warnings,
-        covariance_X=covariance_X,
-        covariance_Y=covariance_Y,
-        T_base_gripper=G,
-        T_cam_target=T,
-        intrinsics=final,
-        initial_intrinsics=camera,
-        intrinsics_source=source,
-        intrinsics_refined=bool(refine_intrinsics),
+        camera=CameraRecord(
+            final, camera, "given" if source == "given" else "calibrated", bool(refine_intrinsics)
+        ),
         board=board.spec,
         images=tuple(records),
         reprojection_rms_px=float(np.sqrt(np.mean(np.sum(err * err, axis=1)))),
+        selection=SelectionSummary.of(selection.congruence_deg, selection.distance_m),
+        corner_refinement=corner_refinement(
+            fit, robot_noise, loss, bool(refine_intrinsics), selection_table
+        ),
+        corner_fit=corner_fit(fit, loss, (G, corners, setup)),
         fit=fit,
     )
 
@@ -796,66 +617,3 @@ def _records(
             )
         records.append(record)
     return records
-
-
-def _cost(fit: ReprojectionFit, G: Array, corners: Corners, setup: str) -> float:
-    """The Gaussian negative log-likelihood of the refinement at its end (module docstring of
-    :mod:`~handeye.estimation.reprojection`): half the whitened sum of squares of the corners
-    (at the measured robot poses when fixed, at the estimated ones otherwise) and of the robot."""
-    err, _ = chain_reprojection(fit.G, corners, fit.K, fit.dist, fit.X, fit.Y, setup=setup)
-    cost = 0.5 * float(np.sum(err * err)) / fit.pixel_sigma**2
-    if fit.robot_model != "fixed":
-        from handeye.geometry import rotvec_from_matrix
-
-        rot = rotvec_from_matrix(np.swapaxes(fit.G[:, :3, :3], -1, -2) @ G[:, :3, :3])
-        trans = G[:, :3, 3] - fit.G[:, :3, 3]
-        cost += 0.5 * float(np.sum(rot * rot)) / fit.robot_rotation_sigma**2
-        cost += 0.5 * float(np.sum(trans * trans)) / fit.robot_translation_sigma**2
-    return cost
-
-
-def _diagnostics(
-    start: Calibration,
-    selection: Any,
-    fit: ReprojectionFit | None,
-    options: dict[str, Any],
-    model_selection: dict[str, float],
-    data: tuple[Array, Corners, str],
-) -> dict[str, Any]:
-    """The figures of every step, JSON-ready: the pose-based start's (the keys of
-    :func:`handeye.calibration.calibrate_auto`: ``doctor``, ``noise`` (pose-level), ``outliers``
-    of the start, ``closed_form``, ...; its fit as ``start_maximum_likelihood``), then
-    ``selection``, ``refinement`` and, for the refinement on the corners,
-    ``maximum_likelihood``."""
-    d: dict[str, Any] = dict(start.diagnostics)
-    if "maximum_likelihood" in d:
-        d["start_maximum_likelihood"] = d.pop("maximum_likelihood")
-    d["pipeline"] = "images"
-    d["selection"] = {
-        "congruence_deg_median": float(np.median(selection.congruence_deg)),
-        "consistency_mm_median": 1e3 * float(np.median(selection.distance_m)),
-    }
-    if fit is None:
-        return d
-    robot_noise, loss = options["robot_noise"], options["loss"]
-    d["refinement"] = {
-        "robot_noise": robot_noise if isinstance(robot_noise, str) else list(robot_noise),
-        "robot_model": fit.robot_model,
-        "refine_intrinsics": options["refine_intrinsics"],
-        "loss": loss,
-        "pixel_sigma": fit.pixel_sigma,
-    }
-    if model_selection:
-        d["refinement"]["model_selection"] = {"held_out_rms_px": model_selection}
-    if fit.robot_model != "fixed":
-        d["refinement"]["robot_rotation_sigma_deg"] = math.degrees(fit.robot_rotation_sigma)
-        d["refinement"]["robot_translation_sigma_mm"] = 1e3 * fit.robot_translation_sigma
-    d["maximum_likelihood"] = {
-        "on": "board corners through the robot chain",
-        "iterations": fit.iterations,
-        "converged": fit.converged,
-        "message": fit.message,
-        "cost": _cost(fit, *data),
-        "loss": loss,
-    }
-    return d

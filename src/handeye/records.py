@@ -1,0 +1,194 @@
+"""Typed records of what a calibration knows besides X and Y, composed into
+:class:`~handeye.result.Calibration` (layer 6, beside the result).
+
+Each record is frozen, holds numbers in the units its fields name, and renders its part of the
+JSON contract (DESIGN.md) with ``to_dict()``; :meth:`Calibration.to_dict
+<handeye.result.Calibration.to_dict>` assembles them under ``diagnostics``. The convention
+doctor's record is :class:`~handeye.diagnostics.doctor.Diagnosis`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from handeye.estimation.model import Loss, NoiseModel
+from handeye.motions import Pairing
+
+__all__ = [
+    "NOISE_NOTE",
+    "ClosedFormSummary",
+    "CornerRefinement",
+    "NoiseLevels",
+    "NoiseSource",
+    "Observability",
+    "Refinement",
+    "Screening",
+    "jsonable",
+]
+
+Array = NDArray[np.float64]
+
+#: Where the noise levels of a fit come from.
+NoiseSource = Literal["given", "estimated"]
+#: The note on noise levels estimated from poses alone.
+NOISE_NOTE = (
+    "robot and camera translation noise are not separable from poses alone; their combined "
+    "level is estimated and shown split equally"
+)
+
+
+@dataclass(frozen=True)
+class NoiseLevels:
+    """The noise levels a fit used: ``model`` (radians and metres inside, rendered in degrees and
+    millimetres), their ``source`` and a ``note`` on how far the data determines them."""
+
+    source: NoiseSource
+    model: NoiseModel
+    note: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"source": self.source, **self.model.to_dict()}
+        if self.note:
+            out["note"] = self.note
+        return out
+
+
+@dataclass(frozen=True)
+class ClosedFormSummary:
+    """A closed-form solve: the ``solver``'s name, the ``singular_values`` of its linear system
+    (when it has one) and, for a closed-form method run alone, the motions (AX=XB) or poses
+    (AX=YB) ``motions_used`` and ``motions_excluded``, the ``pairing`` (AX=XB) and the solver's
+    own figures ``info`` (JSON-ready)."""
+
+    solver: str
+    singular_values: Array | None = None
+    motions_used: int | None = None
+    motions_excluded: int | None = None
+    pairing: Pairing | None = None
+    info: Mapping[str, Any] = field(default_factory=dict)
+
+    def method_dict(self) -> dict[str, Any]:
+        """The flat keys of a closed-form method's ``diagnostics`` (after ``n_poses``)."""
+        out: dict[str, Any] = {"solver": self.solver}
+        if self.pairing is not None:
+            out["pairing"] = self.pairing
+        out.update(
+            motions_used=self.motions_used,
+            motions_excluded=self.motions_excluded,
+            singular_values=self.singular_values,
+            **self.info,
+        )
+        return out
+
+
+@dataclass(frozen=True)
+class Observability:
+    """What the motions determine: ``rank_deficiency`` (0 when X is determined, 1 for parallel
+    rotation axes, 2 for a single screw axis), the common rotation ``axis`` (unit (3,), gripper
+    frame; None when determined) and the names of the ``unobservable`` parts."""
+
+    rank_deficiency: int = 0
+    axis: Array | None = None
+    unobservable: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Screening:
+    """The robust steps of ``auto``: the final inlier set's ``n_inliers`` and ``outliers``
+    (0-based pose indices), the screw-congruence pre-filter's ``congruence_outliers`` and its
+    per-pose ``congruence_scores_deg`` (median congruence error over the pose's pairs, degrees),
+    and the number of RANSAC ``ransac_hypotheses`` scored."""
+
+    n_inliers: int
+    outliers: tuple[int, ...]
+    congruence_outliers: tuple[int, ...]
+    congruence_scores_deg: Array
+    ransac_hypotheses: int
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "n_inliers": self.n_inliers,
+            "outliers": list(self.outliers),
+            "congruence_outliers": list(self.congruence_outliers),
+            "congruence_scores_deg": self.congruence_scores_deg.tolist(),
+            "ransac_hypotheses": self.ransac_hypotheses,
+        }
+
+
+@dataclass(frozen=True)
+class Refinement:
+    """A maximum-likelihood fit: ``iterations``, whether it ``converged`` and the optimiser's
+    ``message``, the final ``cost`` (negative log-likelihood up to a constant), the robust
+    ``loss``, and what it was fitted ``on`` when not the poses (e.g. the board corners)."""
+
+    iterations: int
+    converged: bool
+    message: str
+    cost: float
+    loss: Loss
+    on: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {} if self.on is None else {"on": self.on}
+        out.update(
+            iterations=self.iterations,
+            converged=self.converged,
+            message=self.message,
+            cost=self.cost,
+            loss=self.loss,
+        )
+        return out
+
+
+@dataclass(frozen=True)
+class CornerRefinement:
+    """The model of a refinement on board corners through the robot chain: the ``robot_noise``
+    asked for (``"fixed"``, ``"estimated"``, ``"auto"`` or (rotation, translation) levels), the
+    ``robot_model`` used, whether the intrinsics were refined, the ``loss``, the corners'
+    ``pixel_sigma`` (pixels, 1-sigma per coordinate), the robot's levels when it was not held
+    fixed (radians, metres) and the held-out corner RMS (pixels) per candidate model when the
+    model was chosen by cross-validation."""
+
+    robot_noise: str | tuple[float, float]
+    robot_model: str
+    refine_intrinsics: bool
+    loss: Loss
+    pixel_sigma: float
+    robot_rotation_sigma: float | None = None
+    robot_translation_sigma: float | None = None
+    model_selection: Mapping[str, float] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        robot_noise = self.robot_noise
+        out: dict[str, Any] = {
+            "robot_noise": robot_noise if isinstance(robot_noise, str) else list(robot_noise),
+            "robot_model": self.robot_model,
+            "refine_intrinsics": self.refine_intrinsics,
+            "loss": self.loss,
+            "pixel_sigma": self.pixel_sigma,
+        }
+        if self.model_selection:
+            out["model_selection"] = {"held_out_rms_px": dict(self.model_selection)}
+        if self.robot_rotation_sigma is not None and self.robot_translation_sigma is not None:
+            out["robot_rotation_sigma_deg"] = math.degrees(self.robot_rotation_sigma)
+            out["robot_translation_sigma_mm"] = 1e3 * self.robot_translation_sigma
+        return out
+
+
+def jsonable(value: Any) -> Any:
+    """``value`` with numpy arrays and scalars turned into lists and Python numbers."""
+    if isinstance(value, dict):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
