@@ -874,10 +874,16 @@ TRAJECTORIES = ("tilt cone", "simulate")
 def _auto_without_doctor(G: np.ndarray, C: np.ndarray, setup: str, strict: bool):
     """The pipeline ``calibrate`` runs once the doctor finds nothing (``calibrate_auto``)."""
     from handeye.calibration import calibrate_auto
+    from handeye.poses import Poses
     from handeye.result import Frames
 
     return calibrate_auto(
-        G, C, setup=setup, frames=Frames(), noise=None, loss="none", strict=strict, seed=0
+        Poses.checked(G, C, setup),
+        frames=Frames(),
+        noise=None,
+        loss="none",
+        strict=strict,
+        seed=0,
     )
 
 
@@ -886,8 +892,8 @@ def _degenerate_outcome(run: Callable[[bool], Any], X: np.ndarray, axis: np.ndar
     out: dict[str, Any] = {}
     try:
         cal = run(False)
-        out["unobservable"] = list(cal.diagnostics["unobservable"])
-        got = cal.diagnostics["closed_form"]["rotation_axis"]
+        out["unobservable"] = list(cal.observability.unobservable)
+        got = cal.observability.axis
         cos = abs(float(np.dot(got, axis))) if got is not None else np.nan
         out["axis_deg"] = float(np.degrees(np.arccos(min(1.0, cos))))
         dr = rotvec_from_matrix(cal.X[:3, :3] @ X[:3, :3].T)
@@ -932,7 +938,7 @@ def degeneracy_trial(task: tuple[str, str, int, int, int]) -> dict[str, Any]:
     except handeye.HandEyeError as exc:
         return {"error": f"{type(exc).__name__}: {str(exc)[:160]}"}
     return {
-        "unobservable": list(cal.diagnostics["unobservable"]),
+        "unobservable": list(cal.observability.unobservable),
         "e": tangent_error(cal.X, X),
         "cov": cal.covariance_X,
     }

@@ -147,8 +147,10 @@ def main() -> int:
     ours_fixed_K = calibrate_from_images(G, dets, board, intrinsics=intr)
     ours_estimated = calibrate_from_images(G, dets, board, robot_noise="estimated")
     ours_auto, t_auto = timed(lambda: calibrate_from_images(G, dets, board, robot_noise="auto"))
-    auto_choice = ours_auto.diagnostics["refinement"]["model_selection"]["held_out_rms_px"]
-    start = ours.diagnostics  # the refinement alone, from our pose-based start
+    assert ours_auto.corner_refinement is not None
+    auto_choice = ours_auto.corner_refinement.model_selection
+    start_doctor = ours.calibration.doctor  # the refinement alone, from our pose-based start
+    assert start_doctor is not None
     assert ours.fit is not None
     auto = handeye.calibrate(G, C, setup=SETUP)  # the camera poses OpenCV was given
     _, t_refine = timed(
@@ -161,7 +163,7 @@ def main() -> int:
     print(f"kuka_2 ({len(dets)} images, {SPEC}), OpenCV {cv2.__version__}, {os.cpu_count()} CPUs")
     print(
         f"\nintrinsics: {intr.model}, RMS {intr.rms:.3f} px; convention doctor: rotation fit "
-        f"{start['doctor']['figures']['rotation_fit_rms_deg']['as given']:.3f} deg "
+        f"{start_doctor.figures['rotation_fit_rms_deg']['as given']:.3f} deg "
         f"as given, findings with the robot poses inverted: {doctor_inverted.codes()}"
     )
     print("\n### Corner RMS through the robot chain (all 28 images)\n")

@@ -69,7 +69,8 @@ def run(args: argparse.Namespace) -> int:
     print(calibration)
     err_deg = float(np.degrees(rotation_distance(calibration.X, X_true)))
     err_mm = 1e3 * float(translation_distance(calibration.X, X_true))
-    outliers = calibration.diagnostics.get("outliers", [])
+    screening = calibration.screening
+    outliers = list(screening.outliers) if screening is not None else []
     print(f"  outliers found: {outliers} (planted: {truth['outliers']})")
     print(f"  error of X against the truth: {err_deg:.3f} deg, {err_mm:.2f} mm")
     print(
