@@ -358,6 +358,19 @@ def _reordered_and_inverted(
     return best
 
 
+@dataclass(frozen=True)
+class _Step:
+    """One test of the doctor: the poses after its fix (if any), the fit of their convention,
+    and what it found, warned about and measured."""
+
+    G: Array
+    T: Array
+    fit: _ConventionFit
+    findings: tuple[Finding, ...] = ()
+    warnings: tuple[str, ...] = ()
+    figures: dict[str, Any] = field(default_factory=dict)
+
+
 def diagnose(
     T_base_gripper: Array,
     T_cam_target: Array,
@@ -367,6 +380,12 @@ def diagnose(
     camera_reordered: Array | None = None,
 ) -> Diagnosis:
     """Check robot and camera poses for the usual convention mistakes.
+
+    The tests run in order, each on the poses the previous ones fixed: gross outliers set aside
+    (:func:`_without_gross_outliers`), the quaternion order (:func:`_quaternion_order`), inverted
+    poses (:func:`_inversions`), the translations (:func:`_translations`), then, unless the
+    rotation axes are parallel, the sizes of X and Y and the view (:func:`_sizes_and_view`) and
+    the units (:func:`_units`).
 
     Parameters
     ----------
@@ -384,24 +403,82 @@ def diagnose(
     Diagnosis
     """
     G, T = np.asarray(T_base_gripper, dtype=np.float64), np.asarray(T_cam_target, dtype=np.float64)
-    findings: list[Finding] = []
-    warnings: list[str] = []
-    figures: dict[str, Any] = {}
-    # gross outliers first: angles of matched motions depend neither on units nor on inversions
-    gross, _ = congruence_outliers(PoseMotions(G, camera_chain(T, setup)), use_pitch=False)
-    if int(np.sum(~gross)) >= 3 and np.mean(gross) <= 0.5:
-        figures["gross_outliers"] = np.flatnonzero(gross).tolist()
-        G, T = G[~gross], T[~gross]
-        if robot_reordered is not None:
-            robot_reordered = robot_reordered[~gross]
-        if camera_reordered is not None:
-            camera_reordered = camera_reordered[~gross]
-
-    # 1. quaternion order: read in the wrong order, a file's rotations become R_u R^T R_v (fixed
-    # u, v): relative angles are unchanged, but no R_X fits them together with the other file's
-    figures["angle_congruence_deg"] = float(
-        np.degrees(_angle_congruence(G, camera_chain(T, setup)))
+    G, T, robot_reordered, camera_reordered, figures = _without_gross_outliers(
+        G, T, setup, robot_reordered, camera_reordered
     )
+    steps = [_quaternion_order(G, T, setup, robot_reordered, camera_reordered)]
+    steps.append(_inversions(steps[-1], setup))
+    if not steps[-1].findings and not steps[-2].findings:
+        steps.append(_translations(steps[-1], setup, robot_reordered, camera_reordered))
+    last = steps[-1]
+    steps.append(_Step(last.G, last.T, last.fit, figures=_spread_figures(last.fit)))
+    if last.fit.axis_spread < DEGENERATE_SPREAD:
+        return _diagnosis(figures, steps, with_warnings=False)
+    found_before = any(step.findings for step in steps)
+    steps.append(_sizes_and_view(steps[-1], setup, found_before))
+    steps.append(_units(steps[-1]))
+    return _diagnosis(figures, steps)
+
+
+def _spread_figures(fit: _ConventionFit) -> dict[str, Any]:
+    """The spread of the rotation axes (degrees); parallel axes leave R_X free about the axis,
+    so the size and unit tests cannot be read."""
+    figures: dict[str, Any] = {"axis_spread_deg": float(np.degrees(fit.axis_spread))}
+    if fit.axis_spread < DEGENERATE_SPREAD:
+        figures["note"] = "rotation axes (nearly) parallel: units and swapped files not tested"
+    return figures
+
+
+def _diagnosis(
+    figures: dict[str, Any], steps: list[_Step], with_warnings: bool = True
+) -> Diagnosis:
+    """The findings, figures and warnings of the ``steps``, in order."""
+    findings = [f for step in steps for f in step.findings]
+    for step in steps:
+        figures.update(step.figures)
+    if not with_warnings:
+        return Diagnosis(findings, figures)
+    return Diagnosis(findings, figures, [w for step in steps for w in step.warnings])
+
+
+def _without_gross_outliers(
+    G: Array,
+    T: Array,
+    setup: str,
+    robot_reordered: Array | None,
+    camera_reordered: Array | None,
+) -> tuple[Array, Array, Array | None, Array | None, dict[str, Any]]:
+    """Gross outliers set aside first (at most half the poses, at least 3 left): angles of
+    matched motions depend neither on units nor on inversions."""
+    gross, _ = congruence_outliers(PoseMotions(G, camera_chain(T, setup)), use_pitch=False)
+    if not (int(np.sum(~gross)) >= 3 and np.mean(gross) <= 0.5):
+        return G, T, robot_reordered, camera_reordered, {}
+    keep = ~gross
+    return (
+        G[keep],
+        T[keep],
+        None if robot_reordered is None else robot_reordered[keep],
+        None if camera_reordered is None else camera_reordered[keep],
+        {"gross_outliers": np.flatnonzero(gross).tolist()},
+    )
+
+
+def _quaternion_order(
+    G: Array,
+    T: Array,
+    setup: str,
+    robot_reordered: Array | None,
+    camera_reordered: Array | None,
+) -> _Step:
+    """Test 1, the quaternion order: read in the wrong order, a file's rotations become
+    ``R_u R^T R_v`` (fixed u, v): relative angles are unchanged, but no R_X fits them together
+    with the other file's. The other order is a finding when its rotations fit ``RATIO`` times
+    better AND its translations fit too (an inverted file's rotations also fit re-ordered, its
+    translations do not)."""
+    figures: dict[str, Any] = {
+        "angle_congruence_deg": float(np.degrees(_angle_congruence(G, camera_chain(T, setup))))
+    }
+    findings: list[Finding] = []
     as_read = _fit_convention(G, camera_chain(T, setup))
     for side, other in (("robot", robot_reordered), ("camera", camera_reordered)):
         if other is None:
@@ -409,13 +486,10 @@ def diagnose(
         Ga, Ta = (other, T) if side == "robot" else (G, other)
         reordered = _fit_convention(Ga, camera_chain(Ta, setup))
         figures[f"rotation_fit_{side}_reordered_deg"] = float(np.degrees(reordered.rotation_rms))
-        # read in the other order, the rotations must fit AND the translations with them: an
-        # inverted file's rotations also fit re-ordered (R_u R^T R_v), its translations do not
-        fits_both = reordered.translation_residual <= TRANSLATION_MISFIT
         if (
             as_read.rotation_rms > FLOOR
             and reordered.rotation_rms * RATIO < as_read.rotation_rms
-            and fits_both
+            and reordered.translation_residual <= TRANSLATION_MISFIT
         ):
             findings.append(
                 Finding(
@@ -432,96 +506,113 @@ def diagnose(
                 )
             )
             G, T, as_read = Ga, Ta, reordered
+    return _Step(G, T, as_read, tuple(findings), figures=figures)
 
-    # 2. inversions: only the right relative convention has a common R_X. Inverting both files
-    # is consistent too (X and Y trade places), so is swapping them: the sizes of X and Y and the
-    # view of the camera tell those apart.
+
+def _inversion_finding(chosen: str, setup: str, given: float, fit: _ConventionFit) -> Finding:
+    """The finding of inverted robot or camera poses (``chosen``), with its evidence."""
     other_setup = "eye-to-hand" if setup == "eye-in-hand" else "eye-in-hand"
+    fix = {
+        "robot-inverted": "invert the robot poses (T_base_gripper = inv(given))",
+        "camera-inverted": (
+            f"invert the camera poses (T_cam_target = inv(given)), or use setup {other_setup}"
+        ),
+    }[chosen]
+    what = {
+        "robot-inverted": "the robot poses look inverted (base-in-gripper, not gripper-in-base)",
+        "camera-inverted": (
+            "the camera poses look inverted (camera-in-target, not target-in-camera), or the "
+            f"setup is {other_setup}, not {setup}"
+        ),
+    }[chosen]
+    hint = ""
+    if fit.translation_residual > TRANSLATION_MISFIT:
+        hint = (
+            "; the translations do not fit that way either: if the rotations came from "
+            "quaternions, check their order (xyzw vs wxyz) first"
+        )
+    return Finding(
+        chosen,
+        f"{what}: the rotations fit no hand-eye transform as given "
+        f"({np.degrees(given):.2f} deg RMS) and fit one to "
+        f"{np.degrees(fit.rotation_rms):.3f} deg RMS so{hint}",
+        {
+            "as_given_rms_deg": float(np.degrees(given)),
+            "fixed_rms_deg": float(np.degrees(fit.rotation_rms)),
+        },
+        fix,
+    )
+
+
+def _inversions(step: _Step, setup: str) -> _Step:
+    """Test 2, inversions: only the right relative convention has a common R_X. Inverting both
+    files is consistent too (X and Y trade places), so is swapping them: the sizes of X and Y
+    and the view of the camera tell those apart (:func:`_sizes_and_view`)."""
+    G, T = step.G, step.T
     conventions = {
         "as given": (G, T),
         "robot-inverted": (transform_inverse(G), T),
         "camera-inverted": (G, transform_inverse(T)),
     }
-    fits = {"as given": as_read}
-    given = fits["as given"].rotation_rms
+    fits = {"as given": step.fit}
+    given = step.fit.rotation_rms
     if given > FLOOR:  # the data as given fit no R_X: try the inverted conventions
         for k in ("robot-inverted", "camera-inverted"):
             Gh, Th = conventions[k]
             fits[k] = _fit_convention(Gh, camera_chain(Th, setup))
-    figures["rotation_fit_rms_deg"] = {
-        k: float(np.degrees(f.rotation_rms)) for k, f in fits.items()
+    figures = {
+        "rotation_fit_rms_deg": {k: float(np.degrees(f.rotation_rms)) for k, f in fits.items()}
     }
-    chosen = "as given"
     one_inverted = (
         min(f.rotation_rms for k, f in fits.items() if k != "as given") if len(fits) > 1 else np.inf
     )
-    if given > FLOOR and one_inverted * RATIO < given:
-        # both fit the equations; the one with the small X (the hand-eye offset) is right
-        chosen = min(("robot-inverted", "camera-inverted"), key=lambda k: _size_ratio(fits[k]))
-        fix = {
-            "robot-inverted": "invert the robot poses (T_base_gripper = inv(given))",
-            "camera-inverted": (
-                f"invert the camera poses (T_cam_target = inv(given)), or use setup {other_setup}"
-            ),
-        }[chosen]
-        what = {
-            "robot-inverted": (
-                "the robot poses look inverted (base-in-gripper, not gripper-in-base)"
-            ),
-            "camera-inverted": (
-                "the camera poses look inverted (camera-in-target, not target-in-camera), or the "
-                f"setup is {other_setup}, not {setup}"
-            ),
-        }[chosen]
-        hint = ""
-        if fits[chosen].translation_residual > TRANSLATION_MISFIT:
-            hint = (
-                "; the translations do not fit that way either: if the rotations came from "
-                "quaternions, check their order (xyzw vs wxyz) first"
-            )
-        findings.append(
-            Finding(
-                chosen,
-                f"{what}: the rotations fit no hand-eye transform as given "
-                f"({np.degrees(given):.2f} deg RMS) and fit one to "
-                f"{np.degrees(fits[chosen].rotation_rms):.3f} deg RMS so{hint}",
-                {
-                    "as_given_rms_deg": float(np.degrees(given)),
-                    "fixed_rms_deg": float(np.degrees(fits[chosen].rotation_rms)),
-                },
-                fix,
-            )
-        )
-        G, T = conventions[chosen]
-    fit = fits[chosen]
-    if not findings and fit.axis_spread >= DEGENERATE_SPREAD:
-        figures["translation_misfit"] = fit.translation_residual
-        if fit.translation_residual > TRANSLATION_MISFIT:
-            both = _reordered_and_inverted(G, T, setup, fit, robot_reordered, camera_reordered)
-            if both is not None:
-                found, (G, T), fit = both
-                findings.extend(found)
-            elif fit.translation_residual > TRANSLATION_WARNING:
-                warnings.append(
-                    f"the rotations fit a hand-eye transform ({np.degrees(fit.rotation_rms):.2f} "
-                    f"deg RMS) but the translations do not ({100 * fit.translation_residual:.0f}% "
-                    "of the motions' translations left over): check the translation columns, "
-                    "that each robot pose is paired with the camera pose of the same instant, "
-                    "and that the target did not move (a few bad poses do this too: auto sets "
-                    "them aside)"
-                )
-    figures["axis_spread_deg"] = float(np.degrees(fit.axis_spread))
+    if not (given > FLOOR and one_inverted * RATIO < given):
+        return _Step(G, T, step.fit, figures=figures)
+    # both fit the equations; the one with the small X (the hand-eye offset) is right
+    chosen = min(("robot-inverted", "camera-inverted"), key=lambda k: _size_ratio(fits[k]))
+    finding = _inversion_finding(chosen, setup, given, fits[chosen])
+    return _Step(*conventions[chosen], fits[chosen], (finding,), figures=figures)
+
+
+def _translations(
+    step: _Step, setup: str, robot_reordered: Array | None, camera_reordered: Array | None
+) -> _Step:
+    """Test 3, with no finding so far and axes spread enough: do the translations fit with the
+    rotations? If not, a file in the other quaternion order AND inverted
+    (:func:`_reordered_and_inverted`), else a warning."""
+    fit = step.fit
     if fit.axis_spread < DEGENERATE_SPREAD:
-        # parallel axes leave R_X free about the axis: the size and unit tests cannot be read
-        figures["note"] = "rotation axes (nearly) parallel: units and swapped files not tested"
-        return Diagnosis(findings, figures)
+        return step
+    figures = {"translation_misfit": fit.translation_residual}
+    if fit.translation_residual <= TRANSLATION_MISFIT:
+        return _Step(step.G, step.T, fit, figures=figures)
+    both = _reordered_and_inverted(step.G, step.T, setup, fit, robot_reordered, camera_reordered)
+    if both is not None:
+        found, (G, T), fixed_fit = both
+        return _Step(G, T, fixed_fit, tuple(found), figures=figures)
+    warnings: tuple[str, ...] = ()
+    if fit.translation_residual > TRANSLATION_WARNING:
+        warnings = (
+            f"the rotations fit a hand-eye transform ({np.degrees(fit.rotation_rms):.2f} "
+            f"deg RMS) but the translations do not ({100 * fit.translation_residual:.0f}% "
+            "of the motions' translations left over): check the translation columns, "
+            "that each robot pose is paired with the camera pose of the same instant, "
+            "and that the target did not move (a few bad poses do this too: auto sets "
+            "them aside)",
+        )
+    return _Step(step.G, step.T, fit, warnings=warnings, figures=figures)
+
+
+def _sizes_and_view(step: _Step, setup: str, found_before: bool) -> _Step:
+    """Test 4: X larger than Y means the files are swapped (the robot file then shows the
+    target in view) or both hold inverted poses; eye-to-hand with nothing found, the view
+    alone can tell swapped files (:func:`_swapped_by_view`)."""
+    G, T, fit = step.G, step.T, step.fit
     size = _size_ratio(fit)
-    figures["size_ratio_X_to_Y"] = size
     view = _camera_likeness(G)
-    figures["robot_camera_likeness"] = view
+    figures: dict[str, Any] = {"size_ratio_X_to_Y": size, "robot_camera_likeness": view}
+    findings: list[Finding] = []
     if size > SIZE_RATIO:
-        # X came out larger than Y: the files are swapped (the robot file then shows the target
-        # in view), or both hold inverted poses
         if view >= 0.95:
             findings.append(
                 Finding(
@@ -548,52 +639,60 @@ def diagnose(
                 )
             G, T = transform_inverse(G), transform_inverse(T)
         fit = _fit_convention(G, camera_chain(T, setup))
-    elif setup == "eye-to-hand" and not findings:
+    elif setup == "eye-to-hand" and not found_before:
         swapped, share = _swapped_by_view(G, T)
         figures["camera_likeness"] = share
         if swapped:
             findings.append(swapped)
             G, T = T, G
             fit = _fit_convention(G, camera_chain(T, setup))
+    return _Step(G, T, fit, tuple(findings), figures=figures)
 
-    # 3. units: the scale between robot and camera translations
-    scale, scale_sd = fit.scale, fit.scale_std
-    figures["translation_scale"] = scale
-    figures["translation_scale_std"] = scale_sd
-    if np.isfinite(scale) and scale > 0:
-        off = max(scale, 1.0 / scale)
-        snapped, name = _name_scale(scale)
-        significant = abs(scale - 1.0) > 5.0 * scale_sd
-        if off > SCALE_TOLERANCE and significant and (name or off > UNNAMED_SCALE):
-            which = "robot" if scale > 1 else "camera"
-            units = f" ({name})" if name else ""
-            findings.append(
-                Finding(
-                    "units-mismatch",
-                    f"robot and camera translations are in different units{units}: the {which}'s "
-                    f"are {off:.4g} times larger than the motions' geometry allows",
-                    {"scale": scale, "scale_std": scale_sd, "nearest_known": snapped},
-                    f"give the {which} translations in metres "
-                    f"(divide them by {max(snapped, 1 / snapped):.4g})",
-                    scale=snapped,
-                )
-            )
-        elif off > SCALE_TOLERANCE and significant:
-            warnings.append(
-                f"the robot's translations are {scale:.3f} \u00b1 {scale_sd:.3f} times the "
-                "camera's: more than a board size given wrong explains, but no common unit "
-                "factor (mm, cm, inches or feet vs m), so no fix is applied; check both files' "
-                "units and the board size, and look for poses paired with the wrong instants "
-                "(outliers among few poses move this figure)"
-            )
-        elif off > SCALE_WARNING and significant:
-            warnings.append(
-                f"the robot's translations are {scale:.4f} \u00b1 {scale_sd:.4f} times the "
-                f"camera's ({100 * abs(scale - 1):.1f}% apart): a board square or marker size "
-                "given wrong, or a camera focal length off, scales every camera translation; "
-                "check the board's printed size (robot kinematics off by as much are rarer)"
-            )
-    return Diagnosis(findings, figures, warnings)
+
+def _units(step: _Step) -> _Step:
+    """Test 5, the units: the scale between robot and camera translations. A finding when far
+    from 1, significant, and a common unit factor (or far beyond); a warning when only
+    significant and beyond ``SCALE_WARNING``."""
+    scale, scale_sd = step.fit.scale, step.fit.scale_std
+    figures = {"translation_scale": scale, "translation_scale_std": scale_sd}
+    done = _Step(step.G, step.T, step.fit, figures=figures)
+    if not (np.isfinite(scale) and scale > 0):
+        return done
+    off = max(scale, 1.0 / scale)
+    snapped, name = _name_scale(scale)
+    if not abs(scale - 1.0) > 5.0 * scale_sd:
+        return done
+    if off > SCALE_TOLERANCE and (name or off > UNNAMED_SCALE):
+        which = "robot" if scale > 1 else "camera"
+        units = f" ({name})" if name else ""
+        finding = Finding(
+            "units-mismatch",
+            f"robot and camera translations are in different units{units}: the {which}'s "
+            f"are {off:.4g} times larger than the motions' geometry allows",
+            {"scale": scale, "scale_std": scale_sd, "nearest_known": snapped},
+            f"give the {which} translations in metres "
+            f"(divide them by {max(snapped, 1 / snapped):.4g})",
+            scale=snapped,
+        )
+        return _Step(step.G, step.T, step.fit, (finding,), figures=figures)
+    if off > SCALE_TOLERANCE:
+        warning = (
+            f"the robot's translations are {scale:.3f} \u00b1 {scale_sd:.3f} times the "
+            "camera's: more than a board size given wrong explains, but no common unit "
+            "factor (mm, cm, inches or feet vs m), so no fix is applied; check both files' "
+            "units and the board size, and look for poses paired with the wrong instants "
+            "(outliers among few poses move this figure)"
+        )
+    elif off > SCALE_WARNING:
+        warning = (
+            f"the robot's translations are {scale:.4f} \u00b1 {scale_sd:.4f} times the "
+            f"camera's ({100 * abs(scale - 1):.1f}% apart): a board square or marker size "
+            "given wrong, or a camera focal length off, scales every camera translation; "
+            "check the board's printed size (robot kinematics off by as much are rarer)"
+        )
+    else:
+        return done
+    return _Step(step.G, step.T, step.fit, warnings=(warning,), figures=figures)
 
 
 def apply_fixes(
