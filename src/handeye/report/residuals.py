@@ -117,6 +117,135 @@ def _index_step(n: int) -> int:
     return max(1, n // 25)
 
 
+@dataclass(frozen=True)
+class _Frame:
+    """The chart's vertical scale (``top`` in the values' unit) and the width of a bar's slot."""
+
+    top: float
+    slot: float
+
+    @property
+    def plot_w(self) -> int:
+        return WIDTH - LEFT - RIGHT
+
+    @property
+    def plot_h(self) -> int:
+        return HEIGHT - TOP - BOTTOM
+
+    def y(self, v: float) -> float:
+        """The SVG y of value ``v`` (clipped at the top)."""
+        return TOP + self.plot_h * (1.0 - min(v, self.top) / self.top)
+
+
+def _grid(frame: _Frame, ticks: list[float], digits: int) -> list[str]:
+    """Horizontal grid lines and their y labels."""
+    y, plot_w = frame.y, frame.plot_w
+    return [
+        f'<line class="grid" x1="{LEFT}" x2="{LEFT + plot_w}" y1="{c(y(t))}" y2="{c(y(t))}"/>'
+        f'<text class="tick" x="{LEFT - 6}" y="{c(y(t) + 4)}" text-anchor="end">'
+        f"{number(t, max(0, digits - 1) if t else 0)}</text>"
+        for t in ticks
+    ]
+
+
+def _band_area(frame: _Frame, band: Array) -> str:
+    """A stepped area from 0 up to each pose's bound."""
+    y, slot = frame.y, frame.slot
+    outline: list[tuple[float, float]] = [(LEFT, y(0.0))]
+    for i, b in enumerate(band):
+        outline += [(LEFT + i * slot, y(b)), (LEFT + (i + 1) * slot, y(b))]
+    outline.append((LEFT + frame.plot_w, y(0.0)))
+    return (
+        f'<polygon class="band" points="{points(outline)}"><title>expected for correct '
+        f"poses ({100 * COVERAGE:.0f}%, noise model)</title></polygon>"
+    )
+
+
+def _bars(
+    frame: _Frame,
+    values: Array,
+    inliers: NDArray[np.bool_],
+    band: Array | None,
+    labels: tuple[str, str, str, int],
+) -> tuple[list[str], list[int]]:
+    """One ``rect.bar`` per finite value (``labels``: item, unit, excluded, digits), a mark
+    (and, for few bars, the value) above each clipped one; the parts and the clipped indices."""
+    item, unit, excluded, digits = labels
+    n, y, slot = len(values), frame.y, frame.slot
+    width = max(slot * (0.72 if n <= 200 else 0.9), 0.4)
+    parts, clipped = [], []
+    for i, v in enumerate(values):
+        if not np.isfinite(v):
+            continue
+        kind = "inlier" if inliers[i] else "outlier"
+        x0 = LEFT + i * slot + (slot - width) / 2
+        h = max(y(0.0) - y(float(v)), 0.6)
+        title = f"{item} {i}: {number(float(v), digits + 1)} {unit}" + (
+            "" if inliers[i] else f" ({excluded})"
+        )
+        if band is not None:
+            title += f"; 95% bound {number(float(band[i]), digits + 1)} {unit}"
+        parts.append(
+            f'<rect class="bar {kind}" data-index="{i}" x="{c(x0)}" y="{c(y(0.0) - h)}" '
+            f'width="{width:.2f}" height="{c(h)}"><title>{esc(title)}</title></rect>'
+        )
+        if v > frame.top:
+            clipped.append(i)
+            cx = x0 + width / 2
+            mark = points([(cx - 4, TOP + 6), (cx + 4, TOP + 6), (cx, TOP - 1)])
+            parts.append(f'<polygon class="clip-mark" points="{mark}"/>')
+            if n <= LABEL_CLIPPED_UP_TO:
+                parts.append(
+                    f'<text class="clip-label" x="{c(cx)}" y="{TOP - 5}" text-anchor="middle">'
+                    f"{number(float(v), 1 if v < 100 else 0)}</text>"
+                )
+    return parts, clipped
+
+
+def _rms_line(frame: _Frame, rms: float, unit: str, digits: int) -> str:
+    """The dashed RMS line and its label ("" when the RMS is not finite)."""
+    if not np.isfinite(rms):
+        return ""
+    y, plot_w = frame.y, frame.plot_w
+    return (
+        f'<line class="rms" x1="{LEFT}" x2="{LEFT + plot_w}" y1="{c(y(rms))}" '
+        f'y2="{c(y(rms))}"><title>RMS over the inliers: {number(rms, digits + 1)} {unit}'
+        f'</title></line><text class="rms-label" x="{LEFT + plot_w + 6}" y="{c(y(rms) + 4)}">'
+        f"RMS</text>"
+    )
+
+
+def _axes(frame: _Frame, n: int, unit: str, index_label: str) -> list[str]:
+    """Index labels (every k-th), the x axis, both axis titles, and the end of the SVG."""
+    y, slot, plot_w, plot_h = frame.y, frame.slot, frame.plot_w, frame.plot_h
+    parts = [
+        f'<text class="tick" x="{c(LEFT + (i + 0.5) * slot)}" y="{TOP + plot_h + 15}" '
+        f'text-anchor="middle">{i}</text>'
+        for i in range(0, n, _index_step(n))
+    ]
+    parts.append(
+        f'<line class="axis" x1="{LEFT}" x2="{LEFT + plot_w}" y1="{c(y(0.0))}" y2="{c(y(0.0))}"/>'
+        f'<text class="axis-label" x="{LEFT + plot_w / 2}" y="{HEIGHT - 3}" text-anchor="middle">'
+        f"{esc(index_label)}</text>"
+        f'<text class="axis-label" transform="translate(14 {TOP + plot_h / 2}) rotate(-90)" '
+        f'text-anchor="middle">{esc(unit)}</text></svg>'
+    )
+    return parts
+
+
+def _clipped_note(values: Array, clipped: list[int], item: str, unit: str, digits: int) -> str:
+    """Below the chart: how many bars are beyond the scale, and the largest."""
+    if not clipped:
+        return ""
+    worst = int(np.nanargmax(values))
+    bars = f"{len(clipped)} bar{'s' if len(clipped) > 1 else ''}"
+    return (
+        f'<p class="note">{bars} beyond the scale, '
+        f"marked \u25b2 (largest: {esc(item)} {worst}, {number(float(values[worst]), digits)} "
+        f"{esc(unit)}); hover a bar for its value.</p>"
+    )
+
+
 def residual_chart(
     values: Array,
     inliers: NDArray[np.bool_],
@@ -134,91 +263,19 @@ def residual_chart(
     ``data-index``; ``inliers`` (n,) False draws the bar in the outlier colour, its title saying
     ``excluded``. NaN values get no bar."""
     n = len(values)
-    top = _scale_top(values, inliers, rms, band)
-    ticks = nice_ticks(top, 5)
-    top = ticks[-1]
-    plot_w, plot_h = WIDTH - LEFT - RIGHT, HEIGHT - TOP - BOTTOM
-    slot = plot_w / n
-
-    def y(v: float) -> float:
-        return TOP + plot_h * (1.0 - min(v, top) / top)
-
+    ticks = nice_ticks(_scale_top(values, inliers, rms, band), 5)
+    frame = _Frame(top=ticks[-1], slot=(WIDTH - LEFT - RIGHT) / n)
+    bars, clipped = _bars(frame, values, inliers, band, (item, unit, excluded, digits))
     parts = [
         f'<svg class="chart" viewBox="0 0 {WIDTH} {HEIGHT}" role="img" '
-        f'aria-label="{esc(quantity)} residual per pose, {esc(unit)}">'
+        f'aria-label="{esc(quantity)} residual per pose, {esc(unit)}">',
+        *_grid(frame, ticks, digits),
+        *([_band_area(frame, band)] if band is not None else []),
+        *bars,
+        _rms_line(frame, rms, unit, digits),
+        *_axes(frame, n, unit, index_label),
     ]
-    for t in ticks:  # grid and y labels
-        parts.append(
-            f'<line class="grid" x1="{LEFT}" x2="{LEFT + plot_w}" y1="{c(y(t))}" y2="{c(y(t))}"/>'
-            f'<text class="tick" x="{LEFT - 6}" y="{c(y(t) + 4)}" text-anchor="end">'
-            f"{number(t, max(0, digits - 1) if t else 0)}</text>"
-        )
-    if band is not None:  # a stepped area from 0 up to each pose's bound
-        outline: list[tuple[float, float]] = [(LEFT, y(0.0))]
-        for i, b in enumerate(band):
-            outline += [(LEFT + i * slot, y(b)), (LEFT + (i + 1) * slot, y(b))]
-        outline.append((LEFT + plot_w, y(0.0)))
-        parts.append(
-            f'<polygon class="band" points="{points(outline)}"><title>expected for correct '
-            f"poses ({100 * COVERAGE:.0f}%, noise model)</title></polygon>"
-        )
-    width = max(slot * (0.72 if n <= 200 else 0.9), 0.4)
-    clipped = []
-    for i, v in enumerate(values):
-        if not np.isfinite(v):
-            continue
-        kind = "inlier" if inliers[i] else "outlier"
-        x0 = LEFT + i * slot + (slot - width) / 2
-        h = max(y(0.0) - y(float(v)), 0.6)
-        title = f"{item} {i}: {number(float(v), digits + 1)} {unit}" + (
-            "" if inliers[i] else f" ({excluded})"
-        )
-        if band is not None:
-            title += f"; 95% bound {number(float(band[i]), digits + 1)} {unit}"
-        parts.append(
-            f'<rect class="bar {kind}" data-index="{i}" x="{c(x0)}" y="{c(y(0.0) - h)}" '
-            f'width="{width:.2f}" height="{c(h)}"><title>{esc(title)}</title></rect>'
-        )
-        if v > top:
-            clipped.append(i)
-            cx = x0 + width / 2
-            mark = points([(cx - 4, TOP + 6), (cx + 4, TOP + 6), (cx, TOP - 1)])
-            parts.append(f'<polygon class="clip-mark" points="{mark}"/>')
-            if n <= LABEL_CLIPPED_UP_TO:
-                parts.append(
-                    f'<text class="clip-label" x="{c(cx)}" y="{TOP - 5}" text-anchor="middle">'
-                    f"{number(float(v), 1 if v < 100 else 0)}</text>"
-                )
-    if np.isfinite(rms):
-        parts.append(
-            f'<line class="rms" x1="{LEFT}" x2="{LEFT + plot_w}" y1="{c(y(rms))}" '
-            f'y2="{c(y(rms))}"><title>RMS over the inliers: {number(rms, digits + 1)} {unit}'
-            f'</title></line><text class="rms-label" x="{LEFT + plot_w + 6}" y="{c(y(rms) + 4)}">'
-            f"RMS</text>"
-        )
-    step = _index_step(n)
-    for i in range(0, n, step):
-        parts.append(
-            f'<text class="tick" x="{c(LEFT + (i + 0.5) * slot)}" y="{TOP + plot_h + 15}" '
-            f'text-anchor="middle">{i}</text>'
-        )
-    parts.append(
-        f'<line class="axis" x1="{LEFT}" x2="{LEFT + plot_w}" y1="{c(y(0.0))}" y2="{c(y(0.0))}"/>'
-        f'<text class="axis-label" x="{LEFT + plot_w / 2}" y="{HEIGHT - 3}" text-anchor="middle">'
-        f"{esc(index_label)}</text>"
-        f'<text class="axis-label" transform="translate(14 {TOP + plot_h / 2}) rotate(-90)" '
-        f'text-anchor="middle">{esc(unit)}</text></svg>'
-    )
-    note = ""
-    if clipped:
-        worst = int(np.nanargmax(values))
-        bars = f"{len(clipped)} bar{'s' if len(clipped) > 1 else ''}"
-        note = (
-            f'<p class="note">{bars} beyond the scale, '
-            f"marked \u25b2 (largest: {esc(item)} {worst}, {number(float(values[worst]), digits)} "
-            f"{esc(unit)}); hover a bar for its value.</p>"
-        )
-    return "".join(parts) + note
+    return "".join(parts) + _clipped_note(values, clipped, item, unit, digits)
 
 
 def _legend(band: bool, outliers: bool) -> str:
