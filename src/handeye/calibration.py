@@ -39,6 +39,7 @@ from handeye.records import (
 )
 from handeye.result import Calibration, Frames
 from handeye.solvers.daniilidis import degeneracy_error, solve_motions
+from handeye.solvers.registry import AUTO, Method
 
 __all__ = ["FEW_POSES_WARNING", "calibrate", "calibrate_auto", "calibrate_poses", "estimate_Y"]
 
@@ -63,7 +64,7 @@ def calibrate(
     T_cam_target: npt.ArrayLike,
     *,
     setup: str = "eye-in-hand",
-    method: str = "auto",
+    method: Method = AUTO,
     pairing: str = "all",
     frames: Frames | None = None,
     noise: NoiseModel | None = None,
@@ -124,7 +125,7 @@ def calibrate(
     """
     check_setup(setup)
     checked_loss = check_loss(loss)
-    if method != "auto":
+    if method != AUTO:
         solvers.get(method)
     return calibrate_poses(
         Poses.checked(T_base_gripper, T_cam_target, setup),
@@ -142,7 +143,7 @@ def calibrate(
 def calibrate_poses(
     poses: Poses,
     *,
-    method: str = "auto",
+    method: Method = AUTO,
     pairing: Pairing = "all",
     frames: Frames | None = None,
     noise: NoiseModel | None = None,
@@ -159,7 +160,7 @@ def calibrate_poses(
     :func:`calibrate_auto` with the doctor's report and notes; a closed-form name: that solver.
     """
     frames = frames or Frames()
-    if method != "auto":
+    if method != AUTO:
         return _calibrate_closed_form(poses, solvers.get(method), pairing=pairing, frames=frames)
     diagnosis = diagnose(poses.T_base_gripper, poses.T_cam_target, setup=poses.setup)
     notes: list[str] = []
@@ -478,7 +479,7 @@ def calibrate_auto(
         X=fit.X,
         Y=fit.Y,
         setup=poses.setup,
-        method="auto",
+        method=AUTO,
         frames=frames,
         residuals=pose_residuals(
             poses.T_base_gripper, poses.T_cam_target, fit.X, fit.Y, poses.setup, inliers

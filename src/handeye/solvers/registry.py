@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -23,9 +23,17 @@ from numpy.typing import NDArray
 from handeye.errors import InputError
 from handeye.motions import Motions
 
-__all__ = ["Solver", "SolverResult", "get", "names", "register"]
+__all__ = ["AUTO", "Method", "Solver", "SolverKind", "SolverResult", "get", "names", "register"]
 
 Array = NDArray[np.float64]
+
+#: The kind of a closed form: from relative motions or from absolute poses.
+SolverKind = Literal["AX=XB", "AX=YB"]
+#: A calibration method: :data:`AUTO` or a registered closed-form name (:func:`names`; the
+#: registry is open, so the names are not a closed Literal).
+Method = str
+#: The robust maximum-likelihood pipeline (:func:`handeye.calibration.calibrate_auto`).
+AUTO: Method = "auto"
 
 
 @dataclass(frozen=True)
@@ -64,7 +72,7 @@ class Solver:
     """
 
     name: str
-    kind: str
+    kind: SolverKind
     citation: str
     solve_motions: Callable[[Motions], SolverResult] | None = None
     solve_poses: Callable[[Array, Array], SolverResult] | None = None
