@@ -49,6 +49,14 @@ def add_parser(commands: Any) -> None:
     )
     add_input_arguments(p)
     add_image_arguments(p)
+    add_calibration_arguments(p, solvers.names())
+    add_output_arguments(p)
+    p.set_defaults(run=run)
+
+
+def add_calibration_arguments(p: argparse.ArgumentParser, methods: list[str]) -> None:
+    """The options of the calibration itself (setup, method, noise, loss, ...); ``methods``
+    are the registered closed forms."""
     model = p.add_argument_group("calibration")
     model.add_argument(
         "--setup",
@@ -61,7 +69,7 @@ def add_parser(commands: Any) -> None:
         default="auto",
         metavar="NAME",
         help="auto (default: robust maximum likelihood with uncertainty) or a "
-        f"closed form: {', '.join(solvers.names())}",
+        f"closed form: {', '.join(methods)}",
     )
     model.add_argument(
         "--pairing",
@@ -99,6 +107,10 @@ def add_parser(commands: Any) -> None:
         metavar="BASE,GRIPPER,CAMERA,TARGET",
         help="frame names for the result and the exports",
     )
+
+
+def add_output_arguments(p: argparse.ArgumentParser) -> None:
+    """The result file, the report, the exports and the JSON on stdout."""
     out = p.add_argument_group("output")
     out.add_argument("-o", "--output", metavar="FILE", help="result file (.json or .yaml)")
     out.add_argument("--report", metavar="FILE", help="an HTML report (one self-contained file)")
@@ -109,7 +121,6 @@ def add_parser(commands: Any) -> None:
         help=f"also write X as KIND ({', '.join(EXPORTS)}); repeatable",
     )
     out.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
-    p.set_defaults(run=run)
 
 
 def add_image_arguments(p: argparse.ArgumentParser) -> None:
