@@ -221,6 +221,71 @@ def _calibrate_closed_form(
     )
 
 
+def calibrate_auto(
+    poses: Poses,
+    *,
+    frames: Frames,
+    noise: NoiseModel | None,
+    loss: Loss,
+    strict: bool,
+    seed: int,
+    doctor: Diagnosis | None = None,
+    notes: Sequence[str] = (),
+) -> Calibration:
+    """The ``auto`` pipeline on validated poses.
+
+    1. Screw-congruence pre-filter (eq. 15): poses whose motions cannot be right, whatever X is.
+    2. RANSAC over minimal sets of three poses (dual-quaternion solver), least median of squares.
+    3. The dual-quaternion solver on the inliers (degeneracy checked: raise if ``strict``, else fix
+       the undetermined part by :func:`_gauge_fixed` and hold it fixed below).
+    4. Noise levels: given, or estimated by REML (:func:`~handeye.estimation.noise.estimate_noise`).
+    5. Maximum likelihood on the absolute poses of every pose the pre-filter kept, with a Cauchy
+       loss, from the closed-form start.
+    6. The model-based inlier test (each pose's Mahalanobis distance within
+       :func:`inlier_bound`) on every pose; noise re-estimated on the inliers; maximum likelihood
+       on the inliers with ``loss``; repeated until the inliers no longer change. The covariance
+       is that of the last fit.
+
+    ``doctor`` (the convention doctor's report on the poses as given) and ``notes`` (fixes
+    applied, the doctor's warnings) go into the result after the pipeline's own warnings.
+    """
+    robust = _robust_start(poses, seed)
+    closed = _closed_start(poses, robust.inliers, strict)
+    fitted = _fit_with_inlier_test(poses, robust, closed, noise, loss)
+    fit, inliers = fitted.fit, fitted.inliers
+    covariance = _undetermined_covariance(fit.covariance, closed.observability.rank_deficiency)
+    return Calibration(
+        X=fit.X,
+        Y=fit.Y,
+        setup=poses.setup,
+        method=AUTO,
+        frames=frames,
+        residuals=pose_residuals(
+            poses.T_base_gripper, poses.T_cam_target, fit.X, fit.Y, poses.setup, inliers
+        ),
+        inliers=inliers,
+        warnings=(*closed.warnings, *_fit_warnings(fitted, noise), *notes),
+        covariance_X=covariance[0:6, 0:6],
+        covariance_Y=covariance[6:12, 6:12],
+        T_base_gripper=poses.T_base_gripper,
+        T_cam_target=poses.T_cam_target,
+        doctor=doctor,
+        screening=Screening(
+            n_inliers=int(inliers.sum()),
+            outliers=tuple(int(i) for i in np.flatnonzero(~inliers)),
+            congruence_outliers=tuple(int(i) for i in np.flatnonzero(robust.flagged)),
+            congruence_scores_deg=np.degrees(robust.scores),
+            ransac_hypotheses=robust.hypotheses,
+        ),
+        closed_form=closed.summary,
+        observability=closed.observability,
+        noise=NoiseLevels("given", noise)
+        if noise is not None
+        else NoiseLevels("estimated", fitted.model, NOISE_NOTE),
+        refinement=Refinement(fit.iterations, fit.converged, fit.message, fit.cost, loss),
+    )
+
+
 def inlier_bound(n_poses: int, *, estimated: bool) -> float:
     """The bound on a pose's squared Mahalanobis distance ``d^2`` (6 residuals) in the inlier test.
 
@@ -440,68 +505,3 @@ def _fit_warnings(fitted: _Fitted, given: NoiseModel | None) -> list[str]:
     if not fitted.fit.converged:
         warnings.append(f"maximum likelihood did not converge: {fitted.fit.message}")
     return warnings
-
-
-def calibrate_auto(
-    poses: Poses,
-    *,
-    frames: Frames,
-    noise: NoiseModel | None,
-    loss: Loss,
-    strict: bool,
-    seed: int,
-    doctor: Diagnosis | None = None,
-    notes: Sequence[str] = (),
-) -> Calibration:
-    """The ``auto`` pipeline on validated poses.
-
-    1. Screw-congruence pre-filter (eq. 15): poses whose motions cannot be right, whatever X is.
-    2. RANSAC over minimal sets of three poses (dual-quaternion solver), least median of squares.
-    3. The dual-quaternion solver on the inliers (degeneracy checked: raise if ``strict``, else fix
-       the undetermined part by :func:`_gauge_fixed` and hold it fixed below).
-    4. Noise levels: given, or estimated by REML (:func:`~handeye.estimation.noise.estimate_noise`).
-    5. Maximum likelihood on the absolute poses of every pose the pre-filter kept, with a Cauchy
-       loss, from the closed-form start.
-    6. The model-based inlier test (each pose's Mahalanobis distance within
-       :func:`inlier_bound`) on every pose; noise re-estimated on the inliers; maximum likelihood
-       on the inliers with ``loss``; repeated until the inliers no longer change. The covariance
-       is that of the last fit.
-
-    ``doctor`` (the convention doctor's report on the poses as given) and ``notes`` (fixes
-    applied, the doctor's warnings) go into the result after the pipeline's own warnings.
-    """
-    robust = _robust_start(poses, seed)
-    closed = _closed_start(poses, robust.inliers, strict)
-    fitted = _fit_with_inlier_test(poses, robust, closed, noise, loss)
-    fit, inliers = fitted.fit, fitted.inliers
-    covariance = _undetermined_covariance(fit.covariance, closed.observability.rank_deficiency)
-    return Calibration(
-        X=fit.X,
-        Y=fit.Y,
-        setup=poses.setup,
-        method=AUTO,
-        frames=frames,
-        residuals=pose_residuals(
-            poses.T_base_gripper, poses.T_cam_target, fit.X, fit.Y, poses.setup, inliers
-        ),
-        inliers=inliers,
-        warnings=(*closed.warnings, *_fit_warnings(fitted, noise), *notes),
-        covariance_X=covariance[0:6, 0:6],
-        covariance_Y=covariance[6:12, 6:12],
-        T_base_gripper=poses.T_base_gripper,
-        T_cam_target=poses.T_cam_target,
-        doctor=doctor,
-        screening=Screening(
-            n_inliers=int(inliers.sum()),
-            outliers=tuple(int(i) for i in np.flatnonzero(~inliers)),
-            congruence_outliers=tuple(int(i) for i in np.flatnonzero(robust.flagged)),
-            congruence_scores_deg=np.degrees(robust.scores),
-            ransac_hypotheses=robust.hypotheses,
-        ),
-        closed_form=closed.summary,
-        observability=closed.observability,
-        noise=NoiseLevels("given", noise)
-        if noise is not None
-        else NoiseLevels("estimated", fitted.model, NOISE_NOTE),
-        refinement=Refinement(fit.iterations, fit.converged, fit.message, fit.cost, loss),
-    )

@@ -6,8 +6,12 @@ import argparse
 import sys
 from typing import Any
 
+import numpy as np
+from numpy.typing import NDArray
+
 from handeye.cli.common import (
     EXPORTS,
+    Inputs,
     add_input_arguments,
     check_output_name,
     frames_from,
@@ -20,6 +24,8 @@ from handeye.cli.detect import default_cache_dir, detect_with_progress, read_rob
 from handeye.errors import ConventionError, InputError
 from handeye.estimation.model import LOSSES
 from handeye.motions import PAIRINGS, SETUPS
+
+Array = NDArray[np.float64]
 
 EXAMPLES = """\
 examples:
@@ -178,31 +184,7 @@ def run(args: argparse.Namespace) -> int:
     if args.images or args.board:
         return run_images(args, exports, noise, frames)
     inputs = read_inputs(args)
-    G, T = inputs.T_base_gripper, inputs.T_cam_target
-    notes = list(inputs.notes)
-    if args.method == "auto" and (
-        inputs.robot_reordered is not None or inputs.camera_reordered is not None
-    ):
-        diagnosis = handeye.diagnose(
-            G,
-            T,
-            setup=args.setup,
-            robot_reordered=inputs.robot_reordered,
-            camera_reordered=inputs.camera_reordered,
-        )
-        order = [f for f in diagnosis.findings if f.code == "quaternion-order"]
-        if order and not args.fix_conventions:
-            raise ConventionError(
-                "; ".join(f"[{f.code}] {f.message} (fix: {f.fix})" for f in diagnosis.findings)
-                + ". Give --quaternion-order, or --fix-conventions to apply the fixes.",
-                diagnosis.findings,
-            )
-        for f in order:
-            if "robot" in f.fix and inputs.robot_reordered is not None:
-                G = inputs.robot_reordered
-            elif inputs.camera_reordered is not None:
-                T = inputs.camera_reordered
-            notes.append(f"applied fix for quaternion-order: {f.fix}")
+    G, T, notes = _quaternion_order_fixed(args, inputs)
     calibration = handeye.calibrate(
         G,
         T,
@@ -231,6 +213,43 @@ def run(args: argparse.Namespace) -> int:
         for path in written:
             print(f"  wrote {path}")
     return 0
+
+
+def _quaternion_order_fixed(
+    args: argparse.Namespace, inputs: Inputs
+) -> tuple[Array, Array, list[str]]:
+    """The poses, with the file read in the other quaternion order when the doctor finds that
+    order right (``auto``, poses read from quaternions; ConventionError unless
+    ``--fix-conventions``), and the notes of the inputs and of the fixes applied."""
+    import handeye
+
+    G, T = inputs.T_base_gripper, inputs.T_cam_target
+    notes = list(inputs.notes)
+    if args.method != "auto" or (
+        inputs.robot_reordered is None and inputs.camera_reordered is None
+    ):
+        return G, T, notes
+    diagnosis = handeye.diagnose(
+        G,
+        T,
+        setup=args.setup,
+        robot_reordered=inputs.robot_reordered,
+        camera_reordered=inputs.camera_reordered,
+    )
+    order = [f for f in diagnosis.findings if f.code == "quaternion-order"]
+    if order and not args.fix_conventions:
+        raise ConventionError(
+            "; ".join(f"[{f.code}] {f.message} (fix: {f.fix})" for f in diagnosis.findings)
+            + ". Give --quaternion-order, or --fix-conventions to apply the fixes.",
+            diagnosis.findings,
+        )
+    for f in order:
+        if "robot" in f.fix and inputs.robot_reordered is not None:
+            G = inputs.robot_reordered
+        elif inputs.camera_reordered is not None:
+            T = inputs.camera_reordered
+        notes.append(f"applied fix for quaternion-order: {f.fix}")
+    return G, T, notes
 
 
 def run_images(args: argparse.Namespace, exports: Any, noise: Any, frames: Any) -> int:
