@@ -6,8 +6,12 @@ import argparse
 import sys
 from typing import Any
 
+import numpy as np
+from numpy.typing import NDArray
+
 from handeye.cli.common import (
     EXPORTS,
+    Inputs,
     add_input_arguments,
     check_output_name,
     frames_from,
@@ -18,6 +22,10 @@ from handeye.cli.common import (
 )
 from handeye.cli.detect import default_cache_dir, detect_with_progress, read_robot
 from handeye.errors import ConventionError, InputError
+from handeye.estimation.model import LOSSES
+from handeye.motions import PAIRINGS, SETUPS
+
+Array = NDArray[np.float64]
 
 EXAMPLES = """\
 examples:
@@ -47,10 +55,18 @@ def add_parser(commands: Any) -> None:
     )
     add_input_arguments(p)
     add_image_arguments(p)
+    add_calibration_arguments(p, solvers.names())
+    add_output_arguments(p)
+    p.set_defaults(run=run)
+
+
+def add_calibration_arguments(p: argparse.ArgumentParser, methods: list[str]) -> None:
+    """The options of the calibration itself (setup, method, noise, loss, ...); ``methods``
+    are the registered closed forms."""
     model = p.add_argument_group("calibration")
     model.add_argument(
         "--setup",
-        choices=("eye-in-hand", "eye-to-hand"),
+        choices=SETUPS,
         default="eye-in-hand",
         help="camera on the gripper (default) or fixed, looking at a target on it",
     )
@@ -59,11 +75,11 @@ def add_parser(commands: Any) -> None:
         default="auto",
         metavar="NAME",
         help="auto (default: robust maximum likelihood with uncertainty) or a "
-        f"closed form: {', '.join(solvers.names())}",
+        f"closed form: {', '.join(methods)}",
     )
     model.add_argument(
         "--pairing",
-        choices=("all", "consecutive", "reference"),
+        choices=PAIRINGS,
         default="all",
         help="motions for the closed forms (default all pairs)",
     )
@@ -75,7 +91,7 @@ def add_parser(commands: Any) -> None:
     )
     model.add_argument(
         "--loss",
-        choices=("none", "huber", "cauchy"),
+        choices=LOSSES,
         default="none",
         help="robust loss of the final refinement (default none)",
     )
@@ -97,6 +113,10 @@ def add_parser(commands: Any) -> None:
         metavar="BASE,GRIPPER,CAMERA,TARGET",
         help="frame names for the result and the exports",
     )
+
+
+def add_output_arguments(p: argparse.ArgumentParser) -> None:
+    """The result file, the report, the exports and the JSON on stdout."""
     out = p.add_argument_group("output")
     out.add_argument("-o", "--output", metavar="FILE", help="result file (.json or .yaml)")
     out.add_argument("--report", metavar="FILE", help="an HTML report (one self-contained file)")
@@ -107,7 +127,6 @@ def add_parser(commands: Any) -> None:
         help=f"also write X as KIND ({', '.join(EXPORTS)}); repeatable",
     )
     out.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
-    p.set_defaults(run=run)
 
 
 def add_image_arguments(p: argparse.ArgumentParser) -> None:
@@ -165,31 +184,7 @@ def run(args: argparse.Namespace) -> int:
     if args.images or args.board:
         return run_images(args, exports, noise, frames)
     inputs = read_inputs(args)
-    G, T = inputs.T_base_gripper, inputs.T_cam_target
-    notes = list(inputs.notes)
-    if args.method == "auto" and (
-        inputs.robot_reordered is not None or inputs.camera_reordered is not None
-    ):
-        diagnosis = handeye.diagnose(
-            G,
-            T,
-            setup=args.setup,
-            robot_reordered=inputs.robot_reordered,
-            camera_reordered=inputs.camera_reordered,
-        )
-        order = [f for f in diagnosis.findings if f.code == "quaternion-order"]
-        if order and not args.fix_conventions:
-            raise ConventionError(
-                "; ".join(f"[{f.code}] {f.message} (fix: {f.fix})" for f in diagnosis.findings)
-                + ". Give --quaternion-order, or --fix-conventions to apply the fixes.",
-                diagnosis.findings,
-            )
-        for f in order:
-            if "robot" in f.fix and inputs.robot_reordered is not None:
-                G = inputs.robot_reordered
-            elif inputs.camera_reordered is not None:
-                T = inputs.camera_reordered
-            notes.append(f"applied fix for quaternion-order: {f.fix}")
+    G, T, notes = _quaternion_order_fixed(args, inputs)
     calibration = handeye.calibrate(
         G,
         T,
@@ -203,7 +198,7 @@ def run(args: argparse.Namespace) -> int:
         fix_conventions=args.fix_conventions,
         seed=args.seed,
     )
-    calibration.warnings.extend(notes)
+    calibration = calibration.with_warnings(*notes)
     result = calibration.to_dict()
     result["inputs"] = inputs.description
     written = write_outputs(
@@ -218,6 +213,43 @@ def run(args: argparse.Namespace) -> int:
         for path in written:
             print(f"  wrote {path}")
     return 0
+
+
+def _quaternion_order_fixed(
+    args: argparse.Namespace, inputs: Inputs
+) -> tuple[Array, Array, list[str]]:
+    """The poses, with the file read in the other quaternion order when the doctor finds that
+    order right (``auto``, poses read from quaternions; ConventionError unless
+    ``--fix-conventions``), and the notes of the inputs and of the fixes applied."""
+    import handeye
+
+    G, T = inputs.T_base_gripper, inputs.T_cam_target
+    notes = list(inputs.notes)
+    if args.method != "auto" or (
+        inputs.robot_reordered is None and inputs.camera_reordered is None
+    ):
+        return G, T, notes
+    diagnosis = handeye.diagnose(
+        G,
+        T,
+        setup=args.setup,
+        robot_reordered=inputs.robot_reordered,
+        camera_reordered=inputs.camera_reordered,
+    )
+    order = [f for f in diagnosis.findings if f.code == "quaternion-order"]
+    if order and not args.fix_conventions:
+        raise ConventionError(
+            "; ".join(f"[{f.code}] {f.message} (fix: {f.fix})" for f in diagnosis.findings)
+            + ". Give --quaternion-order, or --fix-conventions to apply the fixes.",
+            diagnosis.findings,
+        )
+    for f in order:
+        if "robot" in f.fix and inputs.robot_reordered is not None:
+            G = inputs.robot_reordered
+        elif inputs.camera_reordered is not None:
+            T = inputs.camera_reordered
+        notes.append(f"applied fix for quaternion-order: {f.fix}")
+    return G, T, notes
 
 
 def run_images(args: argparse.Namespace, exports: Any, noise: Any, frames: Any) -> int:
