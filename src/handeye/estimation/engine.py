@@ -78,7 +78,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from handeye.errors import InputError
+from handeye.estimation.model import LOSSES, Loss, check_loss
 from handeye.geometry import matrix_from_rotvec, transform_from
 
 __all__ = [
@@ -108,7 +108,6 @@ __all__ = [
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
-LOSSES = ("none", "huber", "cauchy")
 #: Relative eigenvalue (of the scaled Schur complement) below which a direction is unobservable.
 NULL_RTOL = 1e-10
 #: Levenberg-Marquardt damping: start, floor, and the ceiling past which the loop stops.
@@ -127,15 +126,12 @@ class RobustLoss:
     ``rho = k^2 log(1 + s2/k^2)``.
     """
 
-    kind: str = "none"
+    kind: Loss = "none"
     scale: float = 3.0
     dof: float = 12.0
 
     def __post_init__(self) -> None:
-        if self.kind not in LOSSES:
-            raise InputError(
-                f"unknown robust loss {self.kind!r}; expected one of: {', '.join(LOSSES)}"
-            )
+        check_loss(self.kind)
 
     def weights(self, s2: Array) -> Array:
         """IRLS weights ``rho'(s2)`` (m,)."""

@@ -50,7 +50,7 @@ from handeye.estimation.engine import (
     normal_equations,
     solve_reduced,
 )
-from handeye.estimation.model import NoiseModel
+from handeye.estimation.model import Loss, NoiseModel
 from handeye.geometry import rotvec_from_matrix, skew, transform_from
 
 __all__ = [
@@ -316,7 +316,7 @@ def fit_maximum_likelihood(
     *,
     setup: str,
     noise: NoiseModel,
-    loss: str = "none",
+    loss: Loss = "none",
     loss_scale: float = 3.0,
     fixed: Array | None = None,
     max_iterations: int = 50,

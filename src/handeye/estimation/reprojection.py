@@ -58,6 +58,7 @@ from handeye.estimation.engine import (
     normal_equations,
 )
 from handeye.estimation.likelihood import chain_derivatives, chain_prediction, robot_jacobian
+from handeye.estimation.model import Loss
 from handeye.geometry import rotvec_from_matrix, skew
 from handeye.geometry.camera import intrinsic_vector, project_with_jacobians, split_intrinsics
 
@@ -298,7 +299,7 @@ def refine_reprojection(
     pixel_sigma: float | None = None,
     robot_noise: tuple[float, float] | str = "fixed",
     refine_intrinsics: bool = False,
-    loss: str = "none",
+    loss: Loss = "none",
     loss_scale: float = 3.0,
     max_iterations: int = 50,
     tolerance: float = 1e-10,
