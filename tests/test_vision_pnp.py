@@ -189,3 +189,33 @@ def test_kuka_poses(kuka_dir: Path, tmp_path_factory: pytest.TempPathFactory) ->
     depth = np.array([r.T_cam_target[2, 3] for r in results])
     assert ((depth > 0.2) & (depth < 1.0)).all()
     assert all(r.T_cam_target[2, 2] > 0 for r in results)  # target z points away from the camera
+
+
+# --- module structure ---------------------------------------------------------------------------
+
+
+def _imports_within_vision(module: Path) -> set[str]:
+    """The ``handeye.vision`` modules a module imports anywhere in it (lazy imports included)."""
+    import ast
+
+    names: set[str] = set()
+    for node in ast.walk(ast.parse(module.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.module:
+            names.add(node.module)
+        elif isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+    return {n.rsplit(".", 1)[1] for n in names if n.startswith("handeye.vision.")}
+
+
+def test_vision_modules_import_without_a_cycle() -> None:
+    """Every module of ``handeye.vision`` (but the package's ``__init__``) imports the others
+    without a cycle, lazy imports included: intrinsics and pnp share IPPE from a module below
+    both."""
+    import graphlib
+
+    import handeye.vision
+
+    folder = Path(handeye.vision.__file__).parent
+    graph = {p.stem: _imports_within_vision(p) for p in folder.glob("*.py") if p.stem != "__init__"}
+    order = list(graphlib.TopologicalSorter(graph).static_order())  # raises CycleError
+    assert order.index("ippe") < order.index("intrinsics") < order.index("pnp")

@@ -43,6 +43,7 @@ from numpy.typing import NDArray
 from handeye.errors import InputError
 from handeye.vision.boards import AutoChessboard, Board, parse_board, require_opencv
 from handeye.vision.detection import Detection
+from handeye.vision.ippe import solve_ippe
 
 __all__ = [
     "MODELS",
@@ -484,12 +485,11 @@ def compare_models(
 
     The found views are dealt into ``folds`` folds (view ``i`` in fold ``i % folds``); each fold
     is predicted by the intrinsics calibrated on the others: its pose alone is fitted
-    (IPPE and Levenberg-Marquardt), so the error measures how well the model generalises to
-    views it was not fitted to. Needs at least ``folds + 2`` views.
+    (IPPE and Levenberg-Marquardt, :func:`~handeye.vision.ippe.solve_ippe`), so the error
+    measures how well the model generalises to views it was not fitted to. Needs at least
+    ``folds + 2`` views.
     """
     _, _, obj, img, size = _views(detections, board)
-    from handeye.vision.pnp import solve_ippe
-
     if len(obj) < folds + 2:
         raise InputError(
             f"cross-validation over {folds} folds needs {folds + 2} views, got {len(obj)}"

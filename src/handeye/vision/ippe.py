@@ -1,0 +1,123 @@
+r"""The two IPPE poses of a planar target, each refined: the piece of PnP that the intrinsics'
+cross-validation (:mod:`handeye.vision.intrinsics`) and the pose candidates
+(:mod:`handeye.vision.pnp`) share.
+
+IPPE (Collins and Bartoli, "Infinitesimal Plane-Based Pose Estimation", IJCV 2014),
+``cv2.solvePnPGeneric(..., SOLVEPNP_IPPE)``, returns both poses ``T_cam_target``
+(``p_cam = T_cam_target @ p_target``) that explain the image of a plane; each is refined by
+``cv2.solvePnPRefineLM``. Reprojection RMS is per corner,
+``sqrt(mean(|u_projected - u_detected|^2))`` in pixels.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from numpy.typing import NDArray
+
+from handeye.errors import InputError
+from handeye.geometry import matrix_from_rotvec, rotvec_from_matrix, transform_from
+from handeye.vision.boards import require_opencv
+
+__all__ = ["SAME_POSE_PX", "PoseCandidate", "refine_pose", "solve_ippe"]
+
+Array = NDArray[np.float64]
+
+#: Two refined poses whose projections of the corners differ by less than this (pixels) are one.
+SAME_POSE_PX = 0.01
+
+
+@dataclass(frozen=True, eq=False)
+class PoseCandidate:
+    """One pose hypothesis of the target in the camera.
+
+    Attributes
+    ----------
+    T_cam_target:
+        (4, 4) transform, ``p_cam = T_cam_target @ p_target``.
+    rms_px:
+        Reprojection RMS of the corners under this pose (pixels).
+    rotation_deg:
+        The corner ordering: the detected one (0) or the detected one turned by this many
+        degrees about the board's centre normal (:func:`reorder_corners`).
+    solution:
+        Index of the IPPE solution (0 had the lower error before refinement).
+    refined:
+        False for an IPPE solution whose refinement converged to the other one (so it is no
+        local minimum); it is then the unrefined IPPE pose.
+    """
+
+    T_cam_target: Array
+    rms_px: float
+    rotation_deg: int = 0
+    solution: int = 0
+    refined: bool = True
+
+
+def solve_ippe(
+    object_points: npt.ArrayLike, image_points: npt.ArrayLike, K: npt.ArrayLike, dist: npt.ArrayLike
+) -> list[PoseCandidate]:
+    """Both IPPE poses of planar ``object_points`` (k, 3), refined by Levenberg-Marquardt.
+
+    When the second solution is no local minimum of the reprojection error (a view without
+    ambiguity), its refinement lands on the first (their corner projections differ by less than
+    ``SAME_POSE_PX``); it is then kept unrefined (``refined=False``) with its own, higher, error.
+
+    Returns
+    -------
+    list of PoseCandidate
+        In IPPE's order (lower error first before refinement); at least 4 points are needed.
+    """
+    cv2 = require_opencv()
+    obj = np.asarray(object_points, dtype=np.float64).reshape(-1, 3)
+    img = np.asarray(image_points, dtype=np.float64).reshape(-1, 2)
+    K = np.asarray(K, dtype=np.float64)
+    dist = np.asarray(dist, dtype=np.float64).reshape(-1)
+    if len(obj) < 4 or len(obj) != len(img):
+        raise InputError(f"PnP needs at least 4 matching points, got {len(obj)} and {len(img)}")
+    _, rvecs, tvecs, _ = cv2.solvePnPGeneric(obj, img, K, dist, flags=cv2.SOLVEPNP_IPPE)
+    # OpenCV's default of 20 iterations stops short from the far IPPE solution
+    criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 100, 1e-10)
+
+    def project(rvec: Array, tvec: Array) -> Array:
+        return np.asarray(cv2.projectPoints(obj, rvec, tvec, K, dist)[0]).reshape(-1, 2)
+
+    def candidate(rvec: Array, tvec: Array, k: int, refined: bool) -> PoseCandidate:
+        rms = math.sqrt(float(np.mean(np.sum((project(rvec, tvec) - img) ** 2, axis=1))))
+        T = transform_from(matrix_from_rotvec(rvec.ravel()), tvec.ravel())
+        return PoseCandidate(T, rms, 0, k, refined)
+
+    out: list[PoseCandidate] = []
+    first: Array | None = None
+    for k, (rvec, tvec) in enumerate(zip(rvecs, tvecs, strict=True)):
+        r, t = cv2.solvePnPRefineLM(obj, img, K, dist, rvec.copy(), tvec.copy(), criteria)
+        uv = project(r, t)
+        if first is not None and np.abs(uv - first).max() < SAME_POSE_PX:
+            out.append(candidate(rvec, tvec, k, False))  # no second local minimum
+            continue
+        first = uv if first is None else first
+        out.append(candidate(r, t, k, True))
+    return out
+
+
+def refine_pose(
+    object_points: npt.ArrayLike,
+    image_points: npt.ArrayLike,
+    K: npt.ArrayLike,
+    dist: npt.ArrayLike,
+    T_cam_target: npt.ArrayLike,
+) -> Array:
+    """``T_cam_target`` (4, 4) minimising the reprojection error of ``object_points`` from the
+    start ``T_cam_target`` (Levenberg-Marquardt): the same view's pose under other intrinsics."""
+    cv2 = require_opencv()
+    obj = np.asarray(object_points, dtype=np.float64).reshape(-1, 3)
+    img = np.asarray(image_points, dtype=np.float64).reshape(-1, 2)
+    T = np.asarray(T_cam_target, dtype=np.float64)
+    rvec, tvec = rotvec_from_matrix(T[:3, :3]).reshape(3, 1), T[:3, 3:].copy()
+    criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 100, 1e-10)
+    K, dist = np.asarray(K, dtype=np.float64), np.asarray(dist, dtype=np.float64).reshape(-1)
+    r, t = cv2.solvePnPRefineLM(obj, img, K, dist, rvec, tvec, criteria)
+    return transform_from(matrix_from_rotvec(r.ravel()), t.ravel())
