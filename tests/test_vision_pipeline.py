@@ -142,7 +142,7 @@ def test_wrong_ippe_candidates_are_fixed_by_the_robot(setup: str) -> None:
     selection = select_candidates(G, swapped, board, setup=setup)
     chosen = [c[k] for c, k in zip(swapped, selection.chosen, strict=True)]
     assert all(is_true(c, t) for c, t in zip(chosen, T, strict=True))
-    assert_transforms_close(selection.calibration.X, X, rot_tol=np.radians(0.5), trans_tol=3e-3)
+    assert_transforms_close(selection.X, X, rot_tol=np.radians(0.5), trans_tol=3e-3)
     # the same through the pipeline, with pose_candidates made to return the swapped lists
     _, dets, *_ = synthetic(board, setup, seed=1, n=15, noise_px=0.3)
     monkey = pytest.MonkeyPatch()
@@ -167,6 +167,51 @@ def test_selection_keeps_the_images_own_evidence() -> None:
         assert cands[k].refined or cands[k].rms_px == best
         assert cands[k].rms_px <= 2 * best + 0.5
     assert selection.distance_m[4] > 10 * np.median(selection.distance_m)
+
+
+def test_select_candidates_validates_the_robot_poses_at_its_door() -> None:
+    board, G, candidates, *_ = ambiguous_views("eye-in-hand", seed=2)
+    G_bad = G.copy()
+    G_bad[3, :3, :3] *= 2.0  # no rotation
+    with pytest.raises(InputError, match=r"T_base_gripper\[3\]"):
+        select_candidates(G_bad, candidates, board)
+
+
+def test_each_step_runs_once(monkeypatch: pytest.MonkeyPatch) -> None:
+    """One image calibration with an image left out (a wrong robot pose): the robot poses are
+    validated once, the convention doctor and the ``auto`` pipeline run once (on the images
+    kept), and the public ``handeye.calibrate`` not at all."""
+    import handeye.calibration
+    from handeye.vision import selection as selection_module
+
+    calls: dict[str, int] = {"validate": 0, "doctor": 0, "auto": 0, "calibrate": 0}
+
+    def counted(module, name: str, key: str) -> None:
+        original = getattr(module, name)
+
+        def wrapper(*args, **kwargs):
+            name = args[1] if len(args) > 1 else kwargs.get("name")
+            if key != "validate" or name == "T_base_gripper":
+                calls[key] += 1
+            return original(*args, **kwargs)
+
+        monkeypatch.setattr(module, name, wrapper)
+
+    for module in (pipeline_module, selection_module, handeye.calibration):
+        counted(module, "check_transforms", "validate")
+    for module in (selection_module, handeye.calibration):
+        counted(module, "diagnose", "doctor")
+    counted(pipeline_module, "calibrate_auto", "auto")
+    counted(handeye.calibration, "calibrate_auto", "auto")
+    counted(handeye, "calibrate", "calibrate")
+    board = parse_board("chessboard:8x6:0.025")
+    G, dets, X, _, _ = synthetic(board, "eye-in-hand", seed=6)
+    G[4] = G[4] @ transform_from(matrix_from_rotvec([0.3, 0.0, 0.0]), [0.05, 0.0, 0.0])
+    cal = calibrate_from_images(G, dets, board, intrinsics=CAMERA)
+    assert [r.used for r in cal.images].count(False) == 1 and not cal.images[4].used
+    assert calls == {"validate": 1, "doctor": 1, "auto": 1, "calibrate": 0}
+    assert cal.diagnostics["n_poses"] == len(G) - 1  # the start ran on the images kept
+    assert_transforms_close(cal.X, X, rot_tol=np.radians(0.05), trans_tol=3e-4)
 
 
 # --- the real kuka_2 data ----------------------------------------------------------------------

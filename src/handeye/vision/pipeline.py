@@ -10,15 +10,20 @@ r"""Hand-eye calibration from images of a calibration board: the whole pipeline.
 3. **Pose candidates** per image: both IPPE solutions and, for a symmetric chessboard, every
    corner ordering (:func:`handeye.vision.pose_candidates`).
 4. **The candidate consistent with the robot motion** per image
-   (:func:`handeye.vision.selection.select_candidates`: screw congruence, then the chain's
-   prediction), which also gives the pose-based start: :func:`handeye.calibrate` (``auto``) on the
-   chosen poses. Images whose every candidate is far from the chain's prediction (a wrong robot
-   pose, a misdetection) are reported and left out.
-5. **Refinement on the corners** through the robot chain
+   (:func:`handeye.vision.selection.choose_candidates`: screw congruence, the convention doctor,
+   then the chain's prediction by the robust closed-form start).
+5. **Images left out**: those whose every candidate is far from the chain's prediction (a wrong
+   robot pose, a misdetection) are reported and left out.
+6. **The pose-based start**: the ``auto`` pipeline (:func:`handeye.calibration.calibrate_auto`,
+   with the selection's doctor) once, on the chosen poses of the images kept.
+7. **Refinement on the corners** through the robot chain
    (:func:`handeye.estimation.reprojection.refine_reprojection`): X, Y and, when the intrinsics
    were calibrated from these images, the intrinsics, from every corner of every used image, the
    robot held fixed by default. This is the joint least squares of X, Y (and K, dist) on the
    corners, the smallest corner error reachable through the measured chain.
+8. **Records**: what became of every image (:class:`ImageRecord`).
+
+The robot poses are validated once, at the door; every step takes the validated arrays.
 
 The figure of merit is the corner RMS through the robot chain (``reprojection_px``): the corners
 projected with ``T_cam_target`` predicted from the MEASURED robot poses, X, Y and the intrinsics
@@ -48,15 +53,17 @@ import os
 from collections import Counter
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
 from numpy.typing import NDArray
 
-from handeye.calibration import FEW_POSES_WARNING
+from handeye.calibration import FEW_POSES_WARNING, calibrate_auto
+from handeye.diagnostics.doctor import apply_fixes
 from handeye.diagnostics.quality import pose_residuals, predicted_camera_poses
 from handeye.errors import InputError
+from handeye.estimation.model import NoiseModel
 from handeye.estimation.reprojection import (
     Corners,
     ReprojectionFit,
@@ -70,7 +77,7 @@ from handeye.vision.boards import AutoChessboard, Board, parse_board
 from handeye.vision.detection import Detection, detect_board, list_images, resolve_board
 from handeye.vision.intrinsics import Intrinsics, calibrate_intrinsics, read_intrinsics
 from handeye.vision.pnp import PoseCandidate, pose_candidates, refine_pose, reorder_corners
-from handeye.vision.selection import select_candidates
+from handeye.vision.selection import Selection, choose_candidates
 
 __all__ = [
     "ImageCalibration",
@@ -309,13 +316,26 @@ def _cpu_count() -> int:
         return os.cpu_count() or 1
 
 
+def _robot_poses(T_base_gripper: npt.ArrayLike, method: str) -> Array:
+    """The robot poses validated (the only validation: every step below takes the arrays), and
+    an unknown method name refused before any work."""
+    import handeye
+
+    G = check_transforms(T_base_gripper, "T_base_gripper")
+    if method != "auto":
+        handeye.solvers.get(method)
+    return G
+
+
 def _detections(
     images: ImagesLike,
     board: Board | str,
     workers: int | None,
     cache_dir: str | os.PathLike[str] | None,
+    n_poses: int,
 ) -> tuple[list[Detection], Board, str]:
-    """The detections, the resolved board, and a description of where the images are."""
+    """Step 1: the detections (one per robot pose: unequal counts are an error named before any
+    detection), the resolved board, and a description of where the images are."""
     if not isinstance(images, (str, os.PathLike)) and any(isinstance(d, Detection) for d in images):
         dets = list(images)
         if not all(isinstance(d, Detection) for d in dets):
@@ -328,12 +348,47 @@ def _detections(
         other = next((d for d in detections if d.board != board.spec), None)
         if other is not None:
             raise InputError(f"{other.name}: detected with board {other.board}, not {board.spec}")
-        return detections, board, "the given detections"
-    where = os.fspath(images) if isinstance(images, (str, os.PathLike)) else "the list"
-    paths = list_images(images)  # type: ignore[arg-type]
-    detections = detect_board(paths, board, workers=workers, cache_dir=cache_dir)
-    resolved = parse_board(detections[0].board) if detections else parse_board(board)
+        resolved, where = board, "the given detections"
+    else:
+        where = os.fspath(images) if isinstance(images, (str, os.PathLike)) else "the list"
+        paths = list_images(images)  # type: ignore[arg-type]
+        if len(paths) != n_poses:
+            raise InputError(
+                f"{len(paths)} images but {n_poses} robot poses; image k pairs with robot "
+                "pose k (images in natural order of their names), so the counts must be equal"
+            )
+        detections = detect_board(paths, board, workers=workers, cache_dir=cache_dir)
+        resolved = parse_board(detections[0].board) if detections else parse_board(board)
+    if len(detections) != n_poses:
+        raise InputError(
+            f"{len(detections)} detections but {n_poses} robot poses; the counts must be equal"
+        )
     return detections, resolved, where
+
+
+def _usable(
+    detections: list[Detection],
+    board: Board,
+    intrinsics: Intrinsics | str | os.PathLike[str] | None,
+    where: str,
+) -> tuple[Intrinsics, str, dict[int, str], list[int]]:
+    """Step 2: the camera (given or calibrated from the images), its source, why each image
+    that cannot be used is not (no board, another image size), and the usable images (at least
+    3)."""
+    found = [i for i, d in enumerate(detections) if d.found]
+    if not found:
+        raise InputError(_not_found_message(board, detections, where))
+    reasons: dict[int, str] = {i: d.reason for i, d in enumerate(detections) if not d.found}
+    camera, source, other_size = _intrinsics(intrinsics, detections, found, board)
+    reasons.update(other_size)
+    used = [i for i in found if i not in reasons]
+    if len(used) < 3:
+        summary = ", ".join(f"{k} {r}" for r, k in Counter(reasons.values()).most_common())
+        raise InputError(
+            f"only {len(used)} of the {len(detections)} images ({where}) can be used, at least 3 "
+            f"are needed ({summary})"
+        )
+    return camera, source, reasons, used
 
 
 def _intrinsics(
@@ -433,8 +488,9 @@ def calibrate_from_images(
     frames:
         Frame names of the result.
     calibrate_options:
-        Passed to :func:`handeye.calibrate` for the pose-based start: ``noise``, ``strict``,
-        ``fix_conventions`` (robot-side fixes are then used throughout), ``seed``, ``pairing``.
+        The options of :func:`handeye.calibrate` for the pose-based start: ``noise``,
+        ``strict``, ``fix_conventions`` (robot-side fixes are then used throughout), ``seed``
+        (also of the selection's RANSAC), ``pairing`` (of a closed-form ``method``).
 
     Returns
     -------
@@ -446,140 +502,44 @@ def calibrate_from_images(
         For unequal numbers of images and robot poses, no images, a board found in no image or
         in fewer than 3, bad robot poses or intrinsics.
     """
-    import handeye
-
-    G_all = check_transforms(T_base_gripper, "T_base_gripper")
-    if method != "auto":
-        handeye.solvers.get(method)  # an unknown name fails before any work
-    if isinstance(images, (str, os.PathLike)) or not any(isinstance(d, Detection) for d in images):
-        paths = list_images(images)  # type: ignore[arg-type]
-        if len(paths) != len(G_all):
-            raise InputError(
-                f"{len(paths)} images but {len(G_all)} robot poses; image k pairs with robot "
-                "pose k (images in natural order of their names), so the counts must be equal"
-            )
-        images = paths
-    detections, board, where = _detections(images, board, workers, cache_dir)
+    G_all = _robot_poses(T_base_gripper, method)
+    detections, board, where = _detections(images, board, workers, cache_dir, len(G_all))
     n = len(detections)
-    if n != len(G_all):
-        raise InputError(f"{n} detections but {len(G_all)} robot poses; the counts must be equal")
-    found = [i for i, d in enumerate(detections) if d.found]
-    if not found:
-        raise InputError(_not_found_message(board, detections, where))
-    reasons: dict[int, str] = {i: d.reason for i, d in enumerate(detections) if not d.found}
-    camera, source, other_size = _intrinsics(intrinsics, detections, found, board)
-    reasons.update(other_size)
-    used = [i for i in found if i not in reasons]
-    if len(used) < 3:
-        summary = ", ".join(f"{k} {r}" for r, k in Counter(reasons.values()).most_common())
-        raise InputError(
-            f"only {len(used)} of the {n} images ({where}) can be used, at least 3 are needed "
-            f"({summary})"
-        )
+    camera, source, reasons, used = _usable(detections, board, intrinsics, where)
     candidates = pose_candidates([detections[i] for i in used], board, camera)
-    start_options = {**calibrate_options, "frames": frames}
-    selection = select_candidates(
-        G_all[used], candidates, board, setup=setup, method="auto", **start_options
-    )
+    selection = _select(G_all[used], candidates, board, setup, calibrate_options)
     chosen = [c[k] for c, k in zip(candidates, selection.chosen, strict=True)]
-    G_all = _robot_fixed(G_all, used, selection, candidates, setup)
-    # images that no candidate explains: far from the chain's prediction
-    spread = board.object_points - board.object_points.mean(axis=0)
-    size = float(np.sqrt(np.mean(np.sum(spread * spread, axis=1))))
-    typical = float(np.median(selection.distance_m))
-    gross = selection.distance_m > max(GROSS_FACTOR * typical, GROSS_FRACTION * size)
-    if np.sum(~gross) >= 3:
-        for k in np.flatnonzero(gross):
-            reasons[used[k]] = (
-                "inconsistent with the robot motion: its board pose is "
-                f"{1e3 * selection.distance_m[k]:.1f} mm from the chain's prediction "
-                f"(median {1e3 * typical:.1f} mm)"
-            )
-    keep = [k for k in range(len(used)) if used[k] not in reasons]
-    final_used = [used[k] for k in keep]
-    ordered = {
-        i: reorder_corners(detections[i], board, c.rotation_deg)
-        for i, c in zip(used, chosen, strict=True)
-    }
-    corners = Corners.from_views(
-        [board.object_points[ordered[i].ids] for i in final_used],
-        [ordered[i].image_points for i in final_used],
-    )
+    G_all = _robot_fixed(G_all, selection)
+    reasons.update(_left_out(selection, board, used))
+    final_used = [i for i in used if i not in reasons]
+    ordered, corners, T = _views(detections, board, used, chosen, final_used)
     G = G_all[final_used]
-    T = np.stack([chosen[k].T_cam_target for k in keep])
-    start = selection.calibration
-    if len(keep) < len(used):  # the start again, without the images left out
-        options = {**start_options, "fix_conventions": False}
-        start = handeye.calibrate(G, T, setup=setup, method="auto", **options)
+    start = _start(G, T, setup, frames, selection, calibrate_options)
     # the pose-level covariance is not the result's when the corners refine it
     warnings = [w for w in start.warnings if not (method == "auto" and FEW_POSES_WARNING in w)]
-    selection_table: dict[str, float] = {}
-    if robot_noise == "auto" and method == "auto":
-        robot_noise, refine_intrinsics, selection_table = _choose_model(
-            G, corners, camera, start, setup, loss, refine_intrinsics, source
-        )
-    if refine_intrinsics is None:
-        refine_intrinsics = source == "calibrated"
-    fit: ReprojectionFit | None = None
-    covariance_X = covariance_Y = None
+    robot_noise, refine_intrinsics, selection_table = _refinement_model(
+        method, robot_noise, refine_intrinsics, source, (G, corners, camera, start, setup, loss)
+    )
     if method == "auto":
-        fit = refine_reprojection(
-            G,
-            corners,
-            camera.K,
-            camera.dist,
-            start.X,
-            start.Y,
-            setup=setup,
+        solved = _refine(
+            (G, T, corners, camera, start, setup),
+            (board, ordered, final_used),
             robot_noise=robot_noise,
             refine_intrinsics=refine_intrinsics,
             loss=loss,
         )
-        X, Y = fit.X, fit.Y
-        final = camera
-        if refine_intrinsics:  # the calibration's figures belong to the camera before
-            final = replace(camera, K=fit.K, dist=fit.dist, rms=None, per_image_rms=None, std=None)
-            # the camera poses (and the pose residuals) under the intrinsics in the result
-            T = np.stack(
-                [
-                    refine_pose(
-                        board.object_points[ordered[i].ids],
-                        ordered[i].image_points,
-                        final.K,
-                        final.dist,
-                        T[k],
-                    )
-                    for k, i in enumerate(final_used)
-                ]
-            )
-        covariance_X, covariance_Y = _covariances(fit, start)
-        if not fit.converged:
-            warnings.append(f"the refinement on the corners did not converge: {fit.message}")
     else:
-        pairing = calibrate_options.get("pairing", "all")
-        closed = handeye.calibrate(G, T, setup=setup, method=method, frames=frames, pairing=pairing)
-        X, Y, final, refine_intrinsics = closed.X, closed.Y, camera, False
-        method = closed.method
+        solved = _closed_form(G, T, camera, setup, method, frames, calibrate_options)
+        refine_intrinsics = False
+    X, Y, T, final, fit = solved.X, solved.Y, solved.T, solved.camera, solved.fit
+    covariance_X, covariance_Y, method = solved.covariance_X, solved.covariance_Y, solved.method
+    warnings.extend(solved.warnings)
     err, per_image = chain_reprojection(G, corners, final.K, final.dist, X, Y, setup=setup)
-    records = _records(
-        detections,
-        G_all,
-        reasons,
-        {
-            i: (len(cands), int(e), c, float(d))
-            for i, cands, e, c, d in zip(
-                used, candidates, selection.eligible, chosen, selection.distance_m, strict=True
-            )
-        },
-        ordered,
-        dict(zip(final_used, per_image, strict=True)),
-        (final, X, Y, setup, board),
-    )
-    not_used = [r for r in records if not r.used]
-    if not_used:
-        names = ", ".join(f"{r.name} ({r.reason})" for r in not_used[:5])
-        more = f" and {len(not_used) - 5} more" if len(not_used) > 5 else ""
-        warnings.insert(0, f"{len(not_used)} of {n} images not used: {names}{more}")
+    choices = _choices(used, candidates, chosen, selection)
+    chain_rms = dict(zip(final_used, per_image, strict=True))
+    model = (final, X, Y, setup, board)
+    records = _records(detections, G_all, reasons, choices, ordered, chain_rms, model)
+    _warn_not_used(warnings, records, n)
     return ImageCalibration(
         X=X,
         Y=Y,
@@ -610,6 +570,239 @@ def calibrate_from_images(
         reprojection_rms_px=float(np.sqrt(np.mean(np.sum(err * err, axis=1)))),
         fit=fit,
     )
+
+
+class _Solved(NamedTuple):
+    """X, Y and what goes with them, from the refinement or a closed form."""
+
+    X: Array
+    Y: Array
+    T: Array
+    camera: Intrinsics
+    fit: ReprojectionFit | None
+    covariance_X: Array | None
+    covariance_Y: Array | None
+    method: str
+    warnings: list[str]
+
+
+def _select(
+    G: Array,
+    candidates: list[list[PoseCandidate]],
+    board: Board,
+    setup: str,
+    options: dict[str, Any],
+) -> Selection:
+    """Step 4: each used image's candidate chosen by the robot, on its validated robot poses
+    ``G`` (:func:`~handeye.vision.selection.choose_candidates`, with the options
+    ``fix_conventions`` and ``seed`` of the start)."""
+    fix_conventions = bool(options.get("fix_conventions", False))
+    seed = int(options.get("seed", 0))
+    return choose_candidates(
+        G, candidates, board, setup=setup, fix_conventions=fix_conventions, seed=seed
+    )
+
+
+def _left_out(selection: Selection, board: Board, used: list[int]) -> dict[int, str]:
+    """Step 5: the images that no candidate explains (why, by image index): their chosen pose
+    is more than ``GROSS_FACTOR`` times the median distance from the chain's prediction and
+    more than ``GROSS_FRACTION`` of the board's size (the RMS distance of its corners from their
+    centre) away; none when fewer than 3 images would be left."""
+    spread = board.object_points - board.object_points.mean(axis=0)
+    size = float(np.sqrt(np.mean(np.sum(spread * spread, axis=1))))
+    typical = float(np.median(selection.distance_m))
+    gross = selection.distance_m > max(GROSS_FACTOR * typical, GROSS_FRACTION * size)
+    if np.sum(~gross) < 3:
+        return {}
+    return {
+        used[k]: (
+            "inconsistent with the robot motion: its board pose is "
+            f"{1e3 * selection.distance_m[k]:.1f} mm from the chain's prediction "
+            f"(median {1e3 * typical:.1f} mm)"
+        )
+        for k in np.flatnonzero(gross)
+    }
+
+
+def _views(
+    detections: list[Detection],
+    board: Board,
+    used: list[int],
+    chosen: list[PoseCandidate],
+    kept: list[int],
+) -> tuple[dict[int, Detection], Corners, Array]:
+    """The detections of the used images in their chosen corner ordering (by image index), the
+    corners of the images ``kept`` and their chosen poses ``T_cam_target`` (k, 4, 4)."""
+    by_image = dict(zip(used, chosen, strict=True))
+    ordered = {
+        i: reorder_corners(detections[i], board, c.rotation_deg) for i, c in by_image.items()
+    }
+    corners = Corners.from_views(
+        [board.object_points[ordered[i].ids] for i in kept], [ordered[i].image_points for i in kept]
+    )
+    return ordered, corners, np.stack([by_image[i].T_cam_target for i in kept])
+
+
+def _start_options(
+    *,
+    noise: NoiseModel | None = None,
+    strict: bool = False,
+    seed: int = 0,
+    fix_conventions: bool = False,
+    pairing: str = "all",
+) -> tuple[NoiseModel | None, bool, int]:
+    """The options of :func:`handeye.calibrate` the start takes (``fix_conventions`` was the
+    selection's, ``pairing`` is the closed forms'); another name is a TypeError."""
+    return noise.checked() if noise is not None else None, strict, seed
+
+
+def _start(
+    G: Array,
+    T: Array,
+    setup: str,
+    frames: Frames | None,
+    selection: Selection,
+    options: dict[str, Any],
+) -> Calibration:
+    """Step 6: the pose-based start, the ``auto`` pipeline
+    (:func:`handeye.calibration.calibrate_auto`) once, on the robot poses ``G`` (convention
+    fixes applied) and chosen poses ``T`` (k, 4, 4) of the images kept; its result carries the
+    convention doctor's diagnosis of the selection (``diagnostics["doctor"]``, the fixes' notes
+    and the doctor's warnings), as :func:`handeye.calibrate` would."""
+    noise, strict, seed = _start_options(**options)
+    start = calibrate_auto(
+        G,
+        T,
+        setup=setup,
+        frames=frames or Frames(),
+        noise=noise,
+        loss="none",
+        strict=strict,
+        seed=seed,
+    )
+    start.diagnostics["doctor"] = selection.diagnosis.to_dict()
+    start.warnings.extend(selection.notes + selection.diagnosis.warnings)
+    return start
+
+
+def _refinement_model(
+    method: str,
+    robot_noise: tuple[float, float] | str,
+    refine_intrinsics: bool | None,
+    source: str,
+    data: tuple[Array, Corners, Intrinsics, Calibration, str, str],
+) -> tuple[tuple[float, float] | str, bool, dict[str, float]]:
+    """The refinement's robot model and whether it refines the intrinsics: as asked, chosen by
+    cross-validation for ``robot_noise="auto"`` (:func:`_choose_model`, with the table of
+    held-out RMS), and by default refined when calibrated from these images."""
+    table: dict[str, float] = {}
+    if robot_noise == "auto" and method == "auto":
+        G, corners, camera, start, setup, loss = data
+        robot_noise, refine_intrinsics, table = _choose_model(
+            G, corners, camera, start, setup, loss, refine_intrinsics, source
+        )
+    if refine_intrinsics is None:
+        refine_intrinsics = source == "calibrated"
+    return robot_noise, refine_intrinsics, table
+
+
+def _refine(
+    data: tuple[Array, Array, Corners, Intrinsics, Calibration, str],
+    views: tuple[Board, dict[int, Detection], list[int]],
+    *,
+    robot_noise: tuple[float, float] | str,
+    refine_intrinsics: bool,
+    loss: str,
+) -> _Solved:
+    """Step 7: X, Y (and the intrinsics) refined on the corners through the robot chain from
+    the start (:func:`~handeye.estimation.reprojection.refine_reprojection`); with the
+    intrinsics refined, the camera poses re-solved under them (so the pose residuals are those
+    of the camera in the result); the covariance of X and Y the refinement's."""
+    G, T, corners, camera, start, setup = data
+    fit = refine_reprojection(
+        G,
+        corners,
+        camera.K,
+        camera.dist,
+        start.X,
+        start.Y,
+        setup=setup,
+        robot_noise=robot_noise,
+        refine_intrinsics=refine_intrinsics,
+        loss=loss,
+    )
+    final = camera
+    if refine_intrinsics:  # the calibration's figures belong to the camera before
+        final = replace(camera, K=fit.K, dist=fit.dist, rms=None, per_image_rms=None, std=None)
+        board, ordered, kept = views
+        T = np.stack(
+            [
+                refine_pose(
+                    board.object_points[ordered[i].ids],
+                    ordered[i].image_points,
+                    final.K,
+                    final.dist,
+                    T[k],
+                )
+                for k, i in enumerate(kept)
+            ]
+        )
+    covariance_X, covariance_Y = _covariances(fit, start)
+    warnings = []
+    if not fit.converged:
+        warnings.append(f"the refinement on the corners did not converge: {fit.message}")
+    return _Solved(fit.X, fit.Y, T, final, fit, covariance_X, covariance_Y, "auto", warnings)
+
+
+def _closed_form(
+    G: Array,
+    T: Array,
+    camera: Intrinsics,
+    setup: str,
+    method: str,
+    frames: Frames | None,
+    options: dict[str, Any],
+) -> _Solved:
+    """Step 7 for a closed-form ``method``: that solver on the chosen poses, no refinement."""
+    import handeye
+
+    pairing = options.get("pairing", "all")
+    closed = handeye.calibrate(G, T, setup=setup, method=method, frames=frames, pairing=pairing)
+    return _Solved(closed.X, closed.Y, T, camera, None, None, None, closed.method, [])
+
+
+def _robot_fixed(G: Array, selection: Selection) -> Array:
+    """Every robot pose (n, 4, 4) with the robot-side fixes the selection applied to the used
+    ones (``fix_conventions``; the selection refused any fix of the camera side)."""
+    if not selection.diagnosis.findings:
+        return G
+    identity = np.broadcast_to(np.eye(4), G.shape).copy()
+    return apply_fixes(G, identity, selection.diagnosis)[0]
+
+
+def _choices(
+    used: list[int],
+    candidates: list[list[PoseCandidate]],
+    chosen: list[PoseCandidate],
+    selection: Selection,
+) -> dict[int, tuple[int, int, PoseCandidate, float]]:
+    """Per used image: its number of candidates, of eligible ones, the chosen one and its
+    distance from the chain's prediction (metres)."""
+    return {
+        i: (len(cands), int(e), c, float(d))
+        for i, cands, e, c, d in zip(
+            used, candidates, selection.eligible, chosen, selection.distance_m, strict=True
+        )
+    }
+
+
+def _warn_not_used(warnings: list[str], records: list[ImageRecord], n: int) -> None:
+    """The first warning: the images not used (up to five named, with why)."""
+    not_used = [r for r in records if not r.used]
+    if not_used:
+        names = ", ".join(f"{r.name} ({r.reason})" for r in not_used[:5])
+        more = f" and {len(not_used) - 5} more" if len(not_used) > 5 else ""
+        warnings.insert(0, f"{len(not_used)} of {n} images not used: {names}{more}")
 
 
 def _subset(corners: Corners, images: NDArray[np.int64]) -> Corners:
@@ -706,34 +899,6 @@ def _choose_model(
     best = min(table, key=lambda k: table[k])
     robot = "estimated" if "estimated" in best else "fixed"
     return robot, best.endswith("refined"), table
-
-
-def _robot_fixed(
-    G: Array,
-    used: list[int],
-    selection: Any,
-    candidates: list[list[PoseCandidate]],
-    setup: str,
-) -> Array:
-    """Every robot pose with the convention doctor's robot-side fixes, when the start applied
-    them (``fix_conventions``); a fix of the camera side is an error: the camera poses come from
-    the images and the board, so the setup or the robot's units must be wrong instead."""
-    import handeye
-    from handeye.diagnostics.doctor import apply_fixes
-
-    start = selection.calibration
-    fixed_G, fixed_T = start.T_base_gripper, start.T_cam_target
-    if fixed_T is not None and not np.array_equal(fixed_T, selection.poses(candidates)):
-        codes = [f["code"] for f in start.diagnostics.get("doctor", {}).get("findings", [])]
-        raise InputError(
-            f"the convention doctor's fix ({', '.join(codes)}) would change the camera poses, "
-            "which come from the images and the board: check the setup (eye-in-hand or "
-            "eye-to-hand) and the units of the robot poses"
-        )
-    if fixed_G is None or np.array_equal(fixed_G, G[used]):
-        return G
-    diagnosis = handeye.diagnose(G[used], selection.poses(candidates), setup=setup)
-    return apply_fixes(G, np.broadcast_to(np.eye(4), G.shape).copy(), diagnosis)[0]
 
 
 def _covariances(fit: ReprojectionFit, start: Calibration) -> tuple[Array, Array]:

@@ -23,16 +23,24 @@ equally well. The image cannot always tell them apart; the robot can. With the c
    the others at once), keeping the cheapest labelling seen.
 3. **Gauge.** Turning every ordering by the same symmetry is the same data with the target frame
    turned (``Y -> Y F``): the orderings are shifted so that the most common one is the detected one.
-4. **Chain prediction.** :func:`handeye.calibrate` (``auto``: robust) on the labelled poses gives X
-   and Y; each image then takes the eligible candidate nearest the chain's prediction ``P_i`` in
-   the mean squared displacement of the board's corners ``o_k``,
+4. **Conventions.** The convention doctor (:func:`handeye.diagnose`) on the labelled poses: a
+   finding is an error that names its fix (:class:`~handeye.errors.ConventionError`), or with
+   ``fix_conventions`` its robot-side fix is applied (a fix of the camera side is an error: the
+   camera poses come from the images and the board, so the setup or the robot's units are wrong).
+5. **Chain prediction.** The robust closed-form start on the labelled poses: RANSAC over minimal
+   sets of three poses (:func:`handeye.estimation.robust.ransac`), then the dual-quaternion solver
+   on its inliers (:func:`handeye.solvers.daniilidis.solve_motions`) and
+   :func:`handeye.calibration.estimate_Y`, gives X and Y; each image then takes the eligible
+   candidate nearest the chain's prediction ``P_i`` in the mean squared displacement of the
+   board's corners ``o_k``,
 
    .. math:: d^2(T, P) = \frac{1}{K}\sum_k |T o_k - P o_k|^2
       = |\Delta R\, \bar o + \Delta t|^2 + \operatorname{tr}(\Delta R\, \Sigma_o \Delta R^T),
 
    with :math:`\Delta R = R_T - R_P`, :math:`\Delta t = t_T - t_P` and :math:`\bar o`,
-   :math:`\Sigma_o` the mean and covariance of the corners; X and Y are recomputed once if any
-   choice changed.
+   :math:`\Sigma_o` the mean and covariance of the corners; the start is recomputed (up to twice)
+   while a choice changes. The full ``auto`` pipeline (:func:`handeye.calibrate`) is not run here:
+   the image pipeline runs it once, on the final choice.
 """
 
 from __future__ import annotations
@@ -44,15 +52,25 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from handeye.errors import InputError
+from handeye.calibration import estimate_Y
+from handeye.diagnostics.doctor import Diagnosis, apply_fixes, diagnose
+from handeye.diagnostics.quality import predicted_camera_poses
+from handeye.errors import ConventionError, InputError
+from handeye.estimation.robust import ransac
 from handeye.geometry import matrix_from_rotvec, quat_from_matrix, transform_from
-from handeye.motions import camera_chain
-from handeye.result import Calibration
+from handeye.motions import PoseMotions, camera_chain
+from handeye.solvers.daniilidis import solve_motions
 from handeye.validation import check_transforms
 from handeye.vision.boards import Board, parse_board
 from handeye.vision.pnp import PoseCandidate
 
-__all__ = ["Selection", "candidate_distances", "congruence_errors", "select_candidates"]
+__all__ = [
+    "Selection",
+    "candidate_distances",
+    "choose_candidates",
+    "congruence_errors",
+    "select_candidates",
+]
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -79,8 +97,16 @@ class Selection:
     ----------
     chosen:
         (n,) index of the chosen candidate in each image's list.
-    calibration:
-        ``handeye.calibrate`` on the chosen candidates' poses: X and Y of the pose-based start.
+    X, Y:
+        (4, 4) the robust closed-form start on the chosen candidates' poses (step 5 of the module
+        docstring), in the setup's meaning (DESIGN.md).
+    T_base_gripper:
+        (n, 4, 4) the robot poses the start and the predictions used: as given, or with the
+        convention doctor's robot-side fixes.
+    diagnosis:
+        The convention doctor on the labelled poses.
+    notes:
+        One note per fix applied (``fix_conventions``).
     distance_m:
         (n,) corner displacement ``d(T, P)`` (metres, RMS over the board's corners) of the chosen
         candidate from the chain's prediction.
@@ -91,7 +117,11 @@ class Selection:
     """
 
     chosen: IntArray
-    calibration: Calibration
+    X: Array
+    Y: Array
+    T_base_gripper: Array
+    diagnosis: Diagnosis
+    notes: list[str]
     distance_m: Array
     congruence_deg: Array
     eligible: IntArray
@@ -225,14 +255,16 @@ def select_candidates(
     board: Board | str,
     *,
     setup: str = "eye-in-hand",
-    **calibrate_options: Any,
+    fix_conventions: bool = False,
+    seed: int = 0,
 ) -> Selection:
     """Choose each image's pose candidate by consistency with the robot motion.
 
     Parameters
     ----------
     T_base_gripper:
-        (n, 4, 4) robot poses, one per image.
+        (n, 4, 4) robot poses, one per image (validated here; :func:`choose_candidates` takes
+        validated arrays).
     candidates:
         Per image, its pose candidates (:func:`handeye.vision.pnp.pose_candidates`; at least one
         each), lower RMS first.
@@ -241,18 +273,33 @@ def select_candidates(
         orderings).
     setup:
         ``"eye-in-hand"`` or ``"eye-to-hand"``.
-    calibrate_options:
-        Passed to :func:`handeye.calibrate` for the pose-based X and Y (``method``, ``noise``,
-        ``strict``, ``fix_conventions``, ``seed``, ``frames``, ``pairing``, ``loss``).
+    fix_conventions:
+        Apply the convention doctor's robot-side fixes instead of raising
+        :class:`~handeye.errors.ConventionError`.
+    seed:
+        Seed of RANSAC's minimal sets (results are repeatable).
 
     Returns
     -------
     Selection
     """
-    import handeye
-
-    board = parse_board(board)
     G = check_transforms(T_base_gripper, "T_base_gripper")
+    return choose_candidates(
+        G, candidates, parse_board(board), setup=setup, fix_conventions=fix_conventions, seed=seed
+    )
+
+
+def choose_candidates(
+    G: Array,
+    candidates: Sequence[Sequence[PoseCandidate]],
+    board: Board,
+    *,
+    setup: str,
+    fix_conventions: bool,
+    seed: int,
+) -> Selection:
+    """:func:`select_candidates` on validated robot poses ``G`` (n, 4, 4): the steps of the module
+    docstring in order."""
     n = len(G)
     if len(candidates) != n:
         raise InputError(f"{n} robot poses but {len(candidates)} candidate lists")
@@ -262,39 +309,69 @@ def select_candidates(
     if n < 3:
         raise InputError(f"at least 3 images with the board are needed, got {n}")
     T, _, eligible, rotation = _padded(candidates)
-    C = camera_chain(T, setup)
-    E = congruence_errors(G, C)
+    E = congruence_errors(G, camera_chain(T, setup))
     anchors = np.unique(np.linspace(0, n - 1, min(ANCHORS, n)).round().astype(np.int64))
     labels = _label(E, eligible, anchors)
     labels = _normalise_gauge(T, rotation, eligible, labels, board)
-
-    def calibrated(labels: IntArray) -> Calibration:
-        return handeye.calibrate(G, T[np.arange(n), labels], setup=setup, **calibrate_options)
-
-    calibration = calibrated(labels)
-    # the robot poses after any convention fix of the doctor (fix_conventions)
-    G_used = calibration.T_base_gripper if calibration.T_base_gripper is not None else G
-    for _ in range(2):  # choose by the chain's prediction; recompute once if anything changed
-        P = _predicted(G_used, calibration.X, calibration.Y, setup)
-        nearest, distance = _nearest(T, eligible, P, board)
+    rows = np.arange(n)
+    diagnosis = diagnose(G, T[rows, labels], setup=setup)
+    G, notes = _robot_fixed(G, T[rows, labels], diagnosis, fix_conventions)
+    X, Y = closed_form_start(G, T[rows, labels], setup=setup, seed=seed)
+    for _ in range(2):  # choose by the chain's prediction; recompute while anything changed
+        nearest, _ = _nearest(T, eligible, predicted_camera_poses(G, X, Y, setup), board)
         if np.array_equal(nearest, labels):
             break
         labels = nearest
-        calibration = calibrated(labels)
-    P = _predicted(G_used, calibration.X, calibration.Y, setup)
-    distance = candidate_distances(T[np.arange(n), labels], P, board)
-    chosen_E = E[np.arange(n)[:, None], labels[:, None], np.arange(n)[None, :], labels[None, :]]
+        X, Y = closed_form_start(G, T[rows, labels], setup=setup, seed=seed)
+    P = predicted_camera_poses(G, X, Y, setup)
+    distance = candidate_distances(T[rows, labels], P, board)
+    chosen_E = E[rows[:, None], labels[:, None], rows[None, :], labels[None, :]]
     np.fill_diagonal(chosen_E, np.nan)
     return Selection(
         chosen=labels,
-        calibration=calibration,
+        X=X,
+        Y=Y,
+        T_base_gripper=G,
+        diagnosis=diagnosis,
+        notes=notes,
         distance_m=distance,
         congruence_deg=np.degrees(np.nanmedian(chosen_E, axis=1)),
         eligible=eligible.sum(axis=1),
     )
 
 
-def _predicted(G: Array, X: Array, Y: Array, setup: str) -> Array:
-    from handeye.diagnostics.quality import predicted_camera_poses
+def _robot_fixed(
+    G: Array, T: Array, diagnosis: Diagnosis, fix_conventions: bool
+) -> tuple[Array, list[str]]:
+    """The robot poses with the doctor's fixes (step 4), and a note per fix; a finding without
+    ``fix_conventions``, or a fix that would change the camera poses ``T``, is an error."""
+    if not diagnosis.findings:
+        return G, []
+    if not fix_conventions:
+        raise ConventionError(
+            "the poses break a convention: "
+            + "; ".join(f"[{f.code}] {f.message} (fix: {f.fix})" for f in diagnosis.findings)
+            + ". Pass fix_conventions=True (--fix-conventions) to apply the fixes.",
+            diagnosis.findings,
+        )
+    fixed_G, fixed_T, notes = apply_fixes(G, T, diagnosis)
+    if not np.array_equal(fixed_T, T):
+        raise InputError(
+            f"the convention doctor's fix ({', '.join(diagnosis.codes())}) would change the "
+            "camera poses, which come from the images and the board: check the setup (eye-in-hand "
+            "or eye-to-hand) and the units of the robot poses"
+        )
+    return fixed_G, notes
 
-    return predicted_camera_poses(G, X, Y, setup)
+
+def closed_form_start(G: Array, T: Array, *, setup: str, seed: int) -> tuple[Array, Array]:
+    """X, Y (4, 4) from validated poses ``G``, ``T`` (n, 4, 4) that resist outliers: RANSAC's
+    inliers (least median of squares over minimal sets of three poses), then the dual-quaternion
+    solver on their motions (the undetermined part of a degenerate motion left at the solver's
+    choice) and Y the SE(3) mean of ``G_i X C_i`` over them, ``C_i = camera_chain(T_i)``."""
+    C = camera_chain(T, setup)
+    inliers = ransac(G, T, PoseMotions(G, C), setup=setup, rng=seed).inliers
+    if inliers.sum() < 3:
+        inliers = np.ones(len(G), dtype=bool)
+    X = solve_motions(PoseMotions(G[inliers], C[inliers]), strict=False).X
+    return X, estimate_Y(G[inliers], X, C[inliers])
