@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -413,6 +414,39 @@ def test_closed_form_method_on_the_chosen_poses(rendered_set) -> None:
     assert not tsai.intrinsics_refined
     assert tsai.reprojection_rms_px >= auto.reprojection_rms_px * 0.99
     assert translation_distance(tsai.X, rendered_set.X) < 5e-3
+
+
+def test_board_poses_without_and_with_the_robot(rendered_set) -> None:
+    """``handeye detect``'s poses: without robot poses the lower-error PnP pose of each image
+    under the given camera, near the true pose; with them the chosen candidates of the image
+    calibration, and the robot poses of the same images."""
+    from handeye.vision import board_poses, detect_board
+
+    board = parse_board(rendered_set.board)
+    dets = detect_board(rendered_set.folder, board, workers=1)
+    plain = board_poses(dets, board, intrinsics=rendered_set.intrinsics)
+    assert plain.intrinsics is rendered_set.intrinsics and plain.T_base_gripper is None
+    assert [r["pose"] for r in plain.rows] == [True] * 8
+    assert set(plain.rows[0]) == {
+        "name", "pose", "corners", "ordering_deg", "ippe_solution", "pnp_rms_px", "ambiguity"
+    }  # fmt: skip
+    for T, T_true in zip(plain.T_cam_target, rendered_set.T_cam_target, strict=True):
+        assert translation_distance(T, T_true) < 2e-3
+    robot = board_poses(
+        dets, board, intrinsics=rendered_set.intrinsics, T_base_gripper=rendered_set.T_base_gripper
+    )
+    cal = calibrate_from_images(
+        rendered_set.T_base_gripper, dets, board, intrinsics=rendered_set.intrinsics
+    )
+    np.testing.assert_array_equal(robot.T_cam_target, [r.T_cam_target for r in cal.images])
+    np.testing.assert_array_equal(robot.T_base_gripper, rendered_set.T_base_gripper)
+    assert [r["chain_rms_px"] for r in robot.rows] == [r.chain_rms_px for r in cal.images]
+    with pytest.raises(InputError, match=r"not found in any of the 8 images in the folder"):
+        board_poses(
+            [replace(d, found=False, reason="board not found") for d in dets],
+            board,
+            where="the folder",
+        )
 
 
 def test_iter_detections_in_chunks_equals_detect_board(rendered_set) -> None:

@@ -9,13 +9,16 @@ import math
 import os
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from handeye.cli.common import progress
 from handeye.errors import InputError
+
+if TYPE_CHECKING:
+    from handeye.vision.poses import BoardPoses
 
 FORMATS = ("csv", "tum", "mat4", "json", "yaml")
 
@@ -132,105 +135,64 @@ def _number(x: float | None, digits: int) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from handeye import io
-    from handeye.vision.intrinsics import (
-        calibrate_intrinsics,
-        intrinsics_format,
-        read_intrinsics,
-        write_intrinsics,
-    )
-    from handeye.vision.pnp import camera_poses
+    from handeye.vision.poses import board_poses
 
     if args.robot_out and not args.robot:
         raise InputError("--robot-out needs --robot")
-    # every output name is checked before the (slow) detection, so that nothing is half-written
+    _check_output_names(args)
+    G, source = read_robot(args) if args.robot else (None, "")
+    detections, board = detect_with_progress(
+        args, expected=None if G is None else len(G), robot_source=source
+    )
+    poses = board_poses(
+        detections,
+        board,
+        intrinsics=args.intrinsics,
+        T_base_gripper=G,
+        setup=args.setup,
+        where=args.images,
+    )
+    written = _write(args, poses)
+    _print_report(args, poses.rows, board.spec, poses.intrinsics, written)
+    if not len(poses.T_cam_target):
+        raise InputError(f"no image of {args.images} gave a pose; nothing written")
+    return 0
+
+
+def _check_output_names(args: argparse.Namespace) -> None:
+    """Every output name checked before the (slow) detection, so that nothing is
+    half-written."""
+    from handeye import io
+    from handeye.vision.intrinsics import intrinsics_format
+
     if args.output:
         io.pose_format(args.output, args.format)
     if args.robot_out:
         io.pose_format(args.robot_out)
     if args.intrinsics_out:
         intrinsics_format(args.intrinsics_out)
-    G, source = read_robot(args) if args.robot else (None, "")
-    detections, board = detect_with_progress(
-        args, expected=None if G is None else len(G), robot_source=source
-    )
-    rows: list[dict[str, Any]] = []
-    if G is not None:
-        from handeye.vision.pipeline import calibrate_from_images
 
-        calibration = calibrate_from_images(
-            G, detections, board, intrinsics=args.intrinsics, setup=args.setup
-        )
-        intrinsics = calibration.initial_intrinsics  # the camera the poses were solved with
-        assert intrinsics is not None
-        for r in calibration.images:
-            rows.append(
-                {
-                    "name": r.name,
-                    "pose": r.used,
-                    "corners": r.corners,
-                    "ordering_deg": r.ordering_deg,
-                    "ippe_solution": r.ippe_solution,
-                    "pnp_rms_px": r.pnp_rms_px,
-                    "chain_rms_px": r.chain_rms_px,
-                    "consistency_mm": r.consistency_mm,
-                    "reason": r.reason,
-                    "T_cam_target": r.T_cam_target,
-                    "T_base_gripper": r.T_base_gripper,
-                }
-            )
-    else:
-        found = [d for d in detections if d.found]
-        if not found:
-            reasons = sorted({d.reason for d in detections})
-            raise InputError(
-                f"board {board.spec} not found in any of the {len(detections)} images in "
-                f"{args.images} ({'; '.join(reasons)})"
-            )
-        if args.intrinsics:
-            intrinsics = read_intrinsics(args.intrinsics)
-        else:
-            intrinsics = calibrate_intrinsics(found, board)
-        for det in detections:
-            row: dict[str, Any] = {"name": det.name, "pose": False, "corners": len(det.ids)}
-            if not det.found:
-                row["reason"] = det.reason
-            elif det.image_size != intrinsics.image_size:
-                w, h = det.image_size or (0, 0)
-                iw, ih = intrinsics.image_size
-                row["reason"] = f"image size {w}x{h} differs from the intrinsics' {iw}x{ih}"
-            else:
-                (pose,) = camera_poses([det], board, intrinsics)
-                row.update(
-                    pose=True,
-                    ordering_deg=0,
-                    ippe_solution=pose.candidates[0].solution,
-                    pnp_rms_px=pose.rms_px,
-                    ambiguity=pose.ambiguity,
-                    T_cam_target=pose.T_cam_target,
-                )
-            rows.append(row)
-    with_pose = [r for r in rows if r["pose"]]
+
+def _write(args: argparse.Namespace, poses: BoardPoses) -> list[str]:
+    """Write the poses (``-o``), the robot poses of the same images (``--robot-out``) and the
+    intrinsics (``--intrinsics-out``); the files written."""
+    from handeye import io
+    from handeye.vision.intrinsics import write_intrinsics
+
     written = []
-    if args.output and with_pose:
-        T = np.stack([r["T_cam_target"] for r in with_pose])
+    T, G = poses.T_cam_target, poses.T_base_gripper
+    if args.output and len(T):
         stamps = np.arange(len(T), dtype=np.float64) if _format(args) == "tum" else None
         io.write_poses(args.output, T, stamps=stamps, format=args.format, units=args.units)
         written.append(args.output)
-    if args.robot_out and with_pose:
-        G_out = np.stack([r["T_base_gripper"] for r in with_pose])
-        stamps = (
-            np.arange(len(G_out), dtype=np.float64) if args.robot_out.endswith(".tum") else None
-        )
-        io.write_poses(args.robot_out, G_out, stamps=stamps, units=args.robot_units)
+    if args.robot_out and G is not None and len(G):
+        stamps = np.arange(len(G), dtype=np.float64) if args.robot_out.endswith(".tum") else None
+        io.write_poses(args.robot_out, G, stamps=stamps, units=args.robot_units)
         written.append(args.robot_out)
     if args.intrinsics_out:
-        write_intrinsics(intrinsics, args.intrinsics_out)
+        write_intrinsics(poses.intrinsics, args.intrinsics_out)
         written.append(args.intrinsics_out)
-    _print_report(args, rows, board.spec, intrinsics, written)
-    if not with_pose:
-        raise InputError(f"no image of {args.images} gave a pose; nothing written")
-    return 0
+    return written
 
 
 def _format(args: argparse.Namespace) -> str | None:

@@ -1,11 +1,12 @@
 """Layer 7 edge: calibration boards in images (OpenCV).
 
 ``boards`` (the SPEC grammar, target frames, corner layouts), ``detection`` (corners in images,
-in parallel, cached), ``intrinsics`` (camera models, their files, calibration), ``pnp``
-(``T_cam_target`` per image, with every candidate a planar target allows), ``selection`` (each
-image's candidate chosen by consistency with the robot), ``pipeline`` (images and robot poses to
-X and Y, refined on the corners: :func:`calibrate_from_images`) and ``overlays`` (the report's
-thumbnails).
+in parallel, cached), ``ippe`` (the two poses of a planar target), ``intrinsics`` (camera models,
+their files, calibration), ``pnp`` (``T_cam_target`` per image, with every candidate a planar
+target allows), ``selection`` (each image's candidate chosen by consistency with the robot),
+``pipeline`` (images and robot poses to X and Y, refined on the corners:
+:func:`calibrate_from_images`), ``poses`` (the board pose of every image, with a report row:
+``handeye detect``) and ``overlays`` (the report's thumbnails).
 
 OpenCV is imported only when a function needs it; without it those functions raise an
 ImportError that says ``pip install handeye[opencv]``.
@@ -46,12 +47,14 @@ from handeye.vision.pnp import (
     reorder_corners,
     solve_ippe,
 )
+from handeye.vision.poses import BoardPoses, board_poses
 from handeye.vision.selection import Selection, select_candidates
 
 __all__ = [
     "AprilGrid",
     "AutoChessboard",
     "Board",
+    "BoardPoses",
     "CharucoBoard",
     "Chessboard",
     "Detection",
@@ -60,6 +63,7 @@ __all__ = [
     "PnPResult",
     "PoseCandidate",
     "Selection",
+    "board_poses",
     "calibrate_from_images",
     "calibrate_intrinsics",
     "camera_poses",
