@@ -77,7 +77,7 @@ from handeye.vision.boards import AutoChessboard, Board, parse_board
 from handeye.vision.detection import Detection, detect_board, list_images, resolve_board
 from handeye.vision.intrinsics import Intrinsics, calibrate_intrinsics, read_intrinsics
 from handeye.vision.pnp import PoseCandidate, pose_candidates, refine_pose, reorder_corners
-from handeye.vision.selection import Selection, choose_candidates
+from handeye.vision.selection import Selection, candidate_distances, choose_candidates
 
 __all__ = [
     "ImageCalibration",
@@ -515,6 +515,7 @@ def calibrate_from_images(
     ordered, corners, T = _views(detections, board, used, chosen, final_used)
     G = G_all[final_used]
     start = _start(G, T, setup, frames, selection, calibrate_options)
+    selection = _consistency(selection, start, G_all[used], candidates, board, setup)
     # the pose-level covariance is not the result's when the corners refine it
     warnings = [w for w in start.warnings if not (method == "auto" and FEW_POSES_WARNING in w)]
     robot_noise, refine_intrinsics, selection_table = _refinement_model(
@@ -683,6 +684,22 @@ def _start(
     start.diagnostics["doctor"] = selection.diagnosis.to_dict()
     start.warnings.extend(selection.notes + selection.diagnosis.warnings)
     return start
+
+
+def _consistency(
+    selection: Selection,
+    start: Calibration,
+    G: Array,
+    candidates: list[list[PoseCandidate]],
+    board: Board,
+    setup: str,
+) -> Selection:
+    """The selection with ``distance_m`` (the records' ``consistency_mm``) measured from the
+    pose-based start's chain prediction ``P_i`` from the robot poses ``G`` (n, 4, 4) of the used
+    images (a prediction for an image left out), rather than from the selection's closed form:
+    :func:`~handeye.vision.selection.candidate_distances` of each chosen pose from ``P_i``."""
+    P = predicted_camera_poses(G, start.X, start.Y, setup)
+    return replace(selection, distance_m=candidate_distances(selection.poses(candidates), P, board))
 
 
 def _refinement_model(
