@@ -188,8 +188,8 @@ def test_bad_input_is_one_line(rendered_set, tmp_path, capsys) -> None:
 @pytest.mark.parametrize(
     ("option", "name", "expected"),
     [
-        ("-o", "camera.txt", "cannot tell a pose format from the name"),
-        ("--robot-out", "robot.txt", "cannot tell a pose format from the name"),
+        ("-o", "camera.dat", "cannot tell a pose format from the name"),
+        ("--robot-out", "robot.dat", "cannot tell a pose format from the name"),
         ("--intrinsics-out", "camera.ini", "cannot write intrinsics as format of suffix '.ini'"),
     ],
 )
