@@ -101,10 +101,10 @@ def test_no_import_cycle() -> None:
             node, trail = stack.pop()
             for nxt in graph[node]:
                 if nxt == start:
-                    cycles.append(" -> ".join(trail + [nxt]))
+                    cycles.append(" -> ".join([*trail, nxt]))
                 elif nxt not in seen:
                     seen.add(nxt)
-                    stack.append((nxt, trail + [nxt]))
+                    stack.append((nxt, [*trail, nxt]))
     assert not cycles, "\n".join(sorted(set(cycles)))
 
 
@@ -120,7 +120,9 @@ def functions() -> Iterator[tuple[str, str, int]]:
 
 
 def test_no_function_over_100_lines() -> None:
-    long = [f"{name} ({lines} lines)" for name, _, lines in functions() if lines > MAX_FUNCTION_LINES]
+    long = [
+        f"{name} ({lines} lines)" for name, _, lines in functions() if lines > MAX_FUNCTION_LINES
+    ]
     assert not long, "split into named steps: " + "; ".join(long)
 
 

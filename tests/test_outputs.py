@@ -107,9 +107,70 @@ def test_an_output_that_is_an_input_or_another_output_is_refused(tmp_path: Path)
     check_outputs([("-o", tmp_path / "new" / "dir" / "r.json"), ("--report", None)], [robot])
 
 
-@pytest.mark.skipif(os.name != "posix" or os.geteuid() == 0, reason="root may write anywhere")
-def test_an_unwritable_folder_is_refused_first(tmp_path: Path) -> None:
-    locked = tmp_path / "locked"
-    locked.mkdir(mode=0o500)
+def test_an_output_under_a_file_is_refused_first(tmp_path: Path) -> None:
+    """The folder of an output must be a folder (or creatable): a path under a file is not."""
+    plain = tmp_path / "notes.txt"
+    plain.write_text("x\n")
     with pytest.raises(InputError, match="not a writable folder"):
-        check_outputs([("-o", locked / "r.json")], [])
+        check_outputs([("-o", plain / "sub" / "r.json")], [])
+
+
+def simulated_files(tmp_path: Path) -> tuple[Path, Path]:
+    from handeye import io
+    from handeye.sim import simulate
+
+    d = simulate(8, rng=0)
+    robot, camera = tmp_path / "robot.json", tmp_path / "camera.csv"
+    io.write_poses(robot, d.T_base_gripper)
+    io.write_poses(camera, d.T_cam_target)
+    return robot, camera
+
+
+@pytest.mark.parametrize(
+    "outputs",
+    [
+        ["-o", "{robot}"],
+        ["--report", "{camera}"],
+        ["-o", "{dir}/same.json", "--report", "{dir}/same.json"],
+        ["-o", "{dir}/same.json", "--export", "urdf={dir}/same.json"],
+        ["-o", "{dir}/r.json", "--export", "ros2-command={dir}/notes.txt/tf.sh"],
+    ],
+)
+def test_calibrate_refuses_bad_outputs_before_any_work(tmp_path, capsys, outputs) -> None:
+    from handeye.cli import main
+
+    robot, camera = simulated_files(tmp_path)
+    (tmp_path / "notes.txt").write_text("notes\n")
+    (tmp_path / "r.json").write_text("old\n")
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    args = [a.format(robot=robot, camera=camera, dir=tmp_path) for a in outputs]
+    code = main(["calibrate", "--robot", str(robot), "--camera", str(camera), *args])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and (
+        "is an input" in err or "written twice" in err or "writable" in err
+    )
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
+
+
+def test_calibrate_writes_every_output_or_none(tmp_path, capsys, monkeypatch) -> None:
+    from handeye.cli import main
+
+    robot, camera = simulated_files(tmp_path)
+    args = ["calibrate", "--robot", str(robot), "--camera", str(camera)]
+    outputs = ["-o", str(tmp_path / "new" / "r.json"), "--report", str(tmp_path / "r.html")]
+    outputs += ["--export", f"urdf={tmp_path / 'x.urdf'}"]
+    assert main([*args, *outputs]) == 0  # a missing folder of an output is created
+    before = {p: p.read_bytes() for p in (tmp_path / "new" / "r.json", tmp_path / "r.html")}
+    calls = []
+
+    def fsync(fd: int) -> None:
+        calls.append(fd)
+        if len(calls) == 3:
+            raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(files.os, "fsync", fsync)
+    assert main([*args, "--seed", "3", *outputs]) == 2
+    assert "No space left on device" in capsys.readouterr().err
+    assert {p: p.read_bytes() for p in before} == before  # every old output as it was
+    assert not [p for p in tmp_path.rglob("*.tmp")]

@@ -14,9 +14,12 @@ from handeye.cli.common import (
     Inputs,
     add_input_arguments,
     check_output_name,
+    check_outputs,
     frames_from,
     noise_from,
+    nonnegative_int,
     parse_exports,
+    positive_int,
     read_inputs,
     write_outputs,
 )
@@ -107,7 +110,9 @@ def add_calibration_arguments(p: argparse.ArgumentParser, methods: list[str]) ->
         help="apply the convention doctor's fixes (inverted poses, swapped files, "
         "units, quaternion order) instead of stopping with the fix to make",
     )
-    model.add_argument("--seed", type=int, default=0, help="seed of the robust start (default 0)")
+    model.add_argument(
+        "--seed", type=nonnegative_int, default=0, help="seed of the robust start (default 0)"
+    )
     model.add_argument(
         "--frames",
         metavar="BASE,GRIPPER,CAMERA,TARGET",
@@ -164,7 +169,7 @@ def add_image_arguments(p: argparse.ArgumentParser) -> None:
         "the model (and intrinsics refined or not) that best predicts held-out images",
     )
     images.add_argument(
-        "--workers", type=int, metavar="N", help="detection threads (default one per CPU)"
+        "--workers", type=positive_int, metavar="N", help="detection threads (default one per CPU)"
     )
     images.add_argument(
         "--cache-dir",
@@ -179,6 +184,9 @@ def run(args: argparse.Namespace) -> int:
 
     exports = parse_exports(args.export)
     check_output_name(args.output)
+    outputs = [("-o", args.output), ("--report", args.report)]
+    outputs += [(f"--export {kind}", path) for kind, _, path in exports]
+    check_outputs(outputs, [args.robot, args.camera, args.bag, args.images, args.intrinsics])
     noise = noise_from(args.noise)
     frames = frames_from(args.frames, args.setup)
     if args.images or args.board:

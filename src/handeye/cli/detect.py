@@ -14,13 +14,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from handeye.cli.common import progress
+from handeye.cli.common import check_outputs, positive_int, progress
 from handeye.errors import InputError
+from handeye.io.formats import FORMATS
 
 if TYPE_CHECKING:
     from handeye.vision.poses import BoardPoses
 
-FORMATS = ("csv", "tum", "mat4", "json", "yaml")
 
 EXAMPLES = """\
 examples:
@@ -86,7 +86,9 @@ def add_parser(commands: Any) -> None:
         help="the robot poses of the images written to -o, line for line",
     )
     run_options = p.add_argument_group("detection")
-    run_options.add_argument("--workers", type=int, metavar="N", help="threads (default per CPU)")
+    run_options.add_argument(
+        "--workers", type=positive_int, metavar="N", help="threads (default per CPU)"
+    )
     run_options.add_argument(
         "--cache-dir", metavar="DIR", help=f"detection cache (default {default_cache_dir()})"
     )
@@ -171,37 +173,35 @@ def _check_output_names(args: argparse.Namespace) -> None:
         io.pose_format(args.robot_out)
     if args.intrinsics_out:
         intrinsics_format(args.intrinsics_out)
+    outputs = [("-o", args.output), ("--robot-out", args.robot_out)]
+    outputs.append(("--intrinsics-out", args.intrinsics_out))
+    check_outputs(outputs, [args.images, args.robot, getattr(args, "intrinsics", None)])
 
 
 def _write(args: argparse.Namespace, poses: BoardPoses) -> list[str]:
     """Write the poses (``-o``), the robot poses of the same images (``--robot-out``) and the
-    intrinsics (``--intrinsics-out``); the files written."""
+    intrinsics (``--intrinsics-out``) as one transaction; the files written."""
     from handeye import io
-    from handeye.vision.intrinsics import write_intrinsics
+    from handeye.vision.intrinsics import intrinsics_text
 
-    written = []
+    files: list[tuple[str, str, bool]] = []
     T, G = poses.T_cam_target, poses.T_base_gripper
-    if args.output and len(T):
-        stamps = np.arange(len(T), dtype=np.float64) if _format(args) == "tum" else None
-        io.write_poses(args.output, T, stamps=stamps, format=args.format, units=args.units)
-        written.append(args.output)
-    if args.robot_out and G is not None and len(G):
-        stamps = np.arange(len(G), dtype=np.float64) if args.robot_out.endswith(".tum") else None
-        io.write_poses(args.robot_out, G, stamps=stamps, units=args.robot_units)
-        written.append(args.robot_out)
+    for name, P, fmt, units in (
+        (args.output, T, args.format, args.units),
+        (args.robot_out, G, None, args.robot_units),
+    ):
+        if name and P is not None and len(P):
+            fmt = io.pose_format(name, fmt)
+            stamps = np.arange(len(P), dtype=np.float64) if fmt == "tum" else None
+            files.append((name, io.format_poses(P, fmt, stamps=stamps, units=units), False))
     if args.intrinsics_out:
-        write_intrinsics(poses.intrinsics, args.intrinsics_out)
-        written.append(args.intrinsics_out)
-    return written
-
-
-def _format(args: argparse.Namespace) -> str | None:
-    if args.format:
-        return str(args.format)
-    suffix = Path(args.output).suffix.lower()
-    return {".tum": "tum", ".csv": "csv", ".json": "json", ".yaml": "yaml", ".yml": "yaml"}.get(
-        suffix
-    )
+        files.append(
+            (args.intrinsics_out, intrinsics_text(poses.intrinsics, args.intrinsics_out), False)
+        )
+    for name, _, _ in files:
+        Path(name).parent.mkdir(parents=True, exist_ok=True)
+    io.write_files(files)
+    return [name for name, _, _ in files]
 
 
 def _print_report(

@@ -30,7 +30,6 @@ import logging
 import math
 import os
 import re
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -334,16 +333,26 @@ def write_intrinsics(
     (``.json``: json, ``.yaml``/``.yml``/``.xml``: opencv). OpenCV writes YAML or XML by the
     suffix; ``"ros"`` needs ``.yaml``/``.yml`` and a ``plumb_bob`` or ``rational`` model.
     """
+    from handeye.io.files import atomic_write
+
+    path = Path(path)
+    text = intrinsics_text(intrinsics, path, format)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write(path, text)
+    return path
+
+
+def intrinsics_text(
+    intrinsics: Intrinsics, path: str | os.PathLike[str], format: str | None = None
+) -> str:
+    """The text :func:`write_intrinsics` writes to ``path`` (in ``format``, or its suffix's)."""
     path = Path(path)
     fmt = intrinsics_format(path, format)
     if fmt == "json":
-        text = json.dumps(intrinsics.to_dict(), indent=2) + "\n"
-    elif fmt == "opencv":
-        text = _opencv_text(intrinsics, ".xml" if path.suffix.lower() == ".xml" else ".yaml")
-    else:
-        text = _ros_text(intrinsics, path)
-    _write_atomic(path, text)
-    return path
+        return json.dumps(intrinsics.to_dict(), indent=2) + "\n"
+    if fmt == "opencv":
+        return _opencv_text(intrinsics, ".xml" if path.suffix.lower() == ".xml" else ".yaml")
+    return _ros_text(intrinsics, path)
 
 
 def intrinsics_format(path: str | os.PathLike[str], format: str | None = None) -> str:
@@ -401,18 +410,6 @@ def _ros_text(intr: Intrinsics, path: Path) -> str:
         f"rectification_matrix:\n  rows: 3\n  cols: 3\n  data: {seq(np.eye(3))}\n"
         f"projection_matrix:\n  rows: 3\n  cols: 4\n  data: {seq(P)}\n"
     )
-
-
-def _write_atomic(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 # ---------------------------------------------------------------------------------------------
