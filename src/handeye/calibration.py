@@ -1,6 +1,6 @@
 """Layer 6: ``handeye.calibrate``, the pipeline from poses to a :class:`Calibration`.
 
-Setups (DESIGN.md):
+Setups (docs/conventions.md):
 
 - eye-in-hand: ``T_base_gripper[i] @ X @ T_cam_target[i] = Y`` with ``X = T_gripper_cam``,
   ``Y = T_base_target``;

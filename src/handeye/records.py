@@ -2,7 +2,7 @@
 :class:`~handeye.result.Calibration` (layer 6, beside the result).
 
 Each record is frozen, holds numbers in the units its fields name, and renders its part of the
-JSON contract (DESIGN.md) with ``to_dict()``; :meth:`Calibration.to_dict
+JSON result (docs/formats.md) with ``to_dict()``; :meth:`Calibration.to_dict
 <handeye.result.Calibration.to_dict>` assembles them under ``diagnostics``. The convention
 doctor's record is :class:`~handeye.diagnostics.doctor.Diagnosis`.
 """

@@ -1,5 +1,5 @@
-"""The result of a calibration: :class:`Calibration` (X, Y, residuals, uncertainty,
-diagnostics) and its JSON contract (DESIGN.md), and :class:`Frames` (the user's frame names)."""
+"""The result of a calibration: :class:`Calibration` (X, Y, residuals, uncertainty, the typed
+records) and its JSON contract (docs/formats.md), and :class:`Frames` (the user's frame names)."""
 
 from __future__ import annotations
 
@@ -181,7 +181,7 @@ class Calibration:
         return replace(self, warnings=(*self.warnings, *notes))
 
     def to_dict(self) -> dict[str, Any]:
-        """The JSON contract of DESIGN.md (keys may be added, never renamed or removed)."""
+        """The JSON contract of docs/formats.md (keys may be added, never renamed or removed)."""
         return {
             "handeye_version": __version__,
             "setup": self.setup,

@@ -29,8 +29,9 @@ The figure of merit is the corner RMS through the robot chain (``reprojection_px
 projected with ``T_cam_target`` predicted from the MEASURED robot poses, X, Y and the intrinsics
 (:func:`handeye.estimation.reprojection.chain_reprojection`).
 
-The result, :class:`ImageCalibration`, is a :class:`~handeye.result.Calibration` whose
-``to_dict()`` adds the keys of DESIGN.md:
+The result, :class:`~handeye.vision.result.ImageCalibration`, has a
+:class:`~handeye.result.Calibration` (the pose-level part) and the image records; its
+``to_dict()`` adds to the pose-level keys those of docs/formats.md:
 
 - ``intrinsics``: ``K``, ``dist``, ``image_size``, ``model`` of the camera used in the end (refined
   through the chain when ``refined_through_chain``), ``rms`` (the per-corner RMS of the intrinsic
@@ -283,7 +284,7 @@ def calibrate_from_images(
         A directory (its images in natural order of their names), image paths, or the
         :class:`~handeye.vision.Detection` objects of the images; n of them.
     board:
-        The board (or its SPEC, DESIGN.md).
+        The board (or its SPEC, docs/formats.md).
     intrinsics:
         The camera (an :class:`~handeye.vision.Intrinsics` or a file for
         :func:`~handeye.vision.read_intrinsics`); None to calibrate it from the same images.

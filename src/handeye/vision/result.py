@@ -1,6 +1,6 @@
 """The result of :func:`~handeye.vision.pipeline.calibrate_from_images`:
 :class:`ImageCalibration` (a :class:`~handeye.result.Calibration` and the camera, the board and
-every image, as typed records) and its JSON contract (DESIGN.md).
+every image, as typed records) and its JSON contract (docs/formats.md).
 
 ``to_dict()`` gives the Calibration's keys and:
 
@@ -331,7 +331,7 @@ class ImageCalibration:
         return cast(dict[str, Any], jsonable(d))
 
     def to_dict(self) -> dict[str, Any]:
-        """The JSON contract with the image fields (DESIGN.md)."""
+        """The JSON contract with the image fields (docs/formats.md)."""
         d = self.calibration.to_dict()
         d["diagnostics"] = self.diagnostics
         d["intrinsics"] = self.camera.to_dict()

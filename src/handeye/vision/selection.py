@@ -99,7 +99,7 @@ class Selection:
         (n,) index of the chosen candidate in each image's list.
     X, Y:
         (4, 4) the robust closed-form start on the chosen candidates' poses (step 5 of the module
-        docstring), in the setup's meaning (DESIGN.md).
+        docstring), in the setup's meaning (docs/conventions.md).
     T_base_gripper:
         (n, 4, 4) the robot poses the start and the predictions used: as given, or with the
         convention doctor's robot-side fixes.
