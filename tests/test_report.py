@@ -28,7 +28,18 @@ from handeye.sim import Noise, add_noise, simulate
 
 MAX_BYTES = 5 * 1024 * 1024
 WHEN = dt.datetime(2025, 1, 2, 3, 4, tzinfo=dt.timezone.utc)
-HOSTILE = handeye.Frames(
+
+
+def unchecked_frames(**names):
+    """Frames with names the constructor refuses (it checks them): the report escapes them
+    all the same (defence in depth)."""
+    frames = object.__new__(handeye.Frames)
+    for key, value in names.items():
+        object.__setattr__(frames, key, value)
+    return frames
+
+
+HOSTILE = unchecked_frames(
     base="<script>alert('base')</script>",
     gripper="tool0 & <b>flange</b>",
     camera='"cam" </script><img src=x onerror=alert(1)>',

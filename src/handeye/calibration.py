@@ -20,8 +20,8 @@ from numpy.typing import NDArray
 
 from handeye import solvers
 from handeye.diagnostics import pose_residuals
-from handeye.diagnostics.doctor import Diagnosis, apply_fixes, diagnose
-from handeye.errors import ConventionError
+from handeye.diagnostics.doctor import Diagnosis, apply_fixes, convention_error, diagnose
+from handeye.errors import CalibrationFailedError, DegenerateMotionError
 from handeye.estimation.likelihood import Fit, fit_maximum_likelihood
 from handeye.estimation.model import Loss, NoiseModel, check_loss
 from handeye.estimation.noise import NoiseEstimate, chain_mahalanobis, estimate_noise
@@ -38,10 +38,22 @@ from handeye.records import (
     Screening,
 )
 from handeye.result import Calibration, Frames
-from handeye.solvers.daniilidis import degeneracy_error, solve_motions
+from handeye.solvers.daniilidis import DEFAULT_MIN_ROTATION, degeneracy_error, solve_motions
 from handeye.solvers.registry import AUTO, Method
 
-__all__ = ["FEW_POSES_WARNING", "calibrate", "calibrate_auto", "calibrate_poses", "estimate_Y"]
+__all__ = [
+    "FAILED_INLIER_SHARE",
+    "FAILED_ROTATION_DEG",
+    "FAILED_TRANSLATION_MM",
+    "FAILED_TRANSLATION_SPREAD",
+    "FEW_POSES_WARNING",
+    "calibrate",
+    "calibrate_auto",
+    "calibrate_poses",
+    "estimate_Y",
+    "failed_fit_message",
+    "fit_failure",
+]
 
 Array = NDArray[np.float64]
 Mask = NDArray[np.bool_]
@@ -52,6 +64,22 @@ FEW_POSES = 10
 FEW_POSES_WARNING = "the noise levels are estimated from only"
 #: Rounds of (inlier test, noise estimate, fit) until the inliers no longer change.
 MAX_INLIER_ROUNDS = 3
+
+# The failed-fit test (:func:`fit_failure`): residuals no plausible noise explains. The figures
+# are far beyond the noisiest regimes of the tests and benchmarks (0.5 deg / 5 mm camera noise
+# gives about 1 deg / 9 mm RMS) and far below the failures seen (83 deg / 143 mm with the
+# camera poses paired with the wrong instants, 112 mm with robot translations of zero).
+#: RMS rotation residual (degrees, inliers) beyond any robot's or camera's error.
+FAILED_ROTATION_DEG = 5.0
+#: RMS translation residual (millimetres, inliers) beyond any robot's or camera's error.
+FAILED_TRANSLATION_MM = 100.0
+#: RMS translation residual, as a share of the spread of the gripper positions (RMS distance to
+#: their mean), beyond which the robot's translations explain nothing (above
+#: ``FAILED_TRANSLATION_FLOOR_MM``).
+FAILED_TRANSLATION_SPREAD = 0.5
+FAILED_TRANSLATION_FLOOR_MM = 10.0
+#: Share of the poses the inlier test keeps below which no X fits most of the data.
+FAILED_INLIER_SHARE = 0.5
 
 
 def estimate_Y(T_base_gripper: Array, X: Array, C: Array) -> Array:
@@ -72,6 +100,7 @@ def calibrate(
     strict: bool = False,
     fix_conventions: bool = False,
     seed: int = 0,
+    force: bool = False,
 ) -> Calibration:
     """Calibrate X and Y from robot poses and camera poses.
 
@@ -108,6 +137,12 @@ def calibrate(
         raising :class:`~handeye.errors.ConventionError`.
     seed:
         ``auto`` only: seed of the random minimal sets (results are repeatable).
+    force:
+        ``auto`` only: return a failed fit (:func:`fit_failure`) with a warning instead of
+        raising :class:`~handeye.errors.CalibrationFailedError`.
+
+    Rotation blocks off orthonormal by at most :data:`~handeye.validation.REPAIR_ATOL` (printed
+    matrices) are replaced by the nearest rotation, with a warning in the result.
 
     Returns
     -------
@@ -116,18 +151,24 @@ def calibrate(
     Raises
     ------
     InputError
-        Malformed poses, mismatched lengths, unknown setup, method, pairing or loss.
+        Malformed poses (a translation beyond :data:`~handeye.validation.MAX_TRANSLATION`, a
+        rotation off by more than :data:`~handeye.validation.REPAIR_ATOL`), fewer than 3 poses,
+        mismatched lengths, unknown setup, method, pairing or loss.
     ConventionError
         ``auto``: the doctor found a convention mistake (its message says the fix), unless
         ``fix_conventions``.
     DegenerateMotionError
-        The motions cannot determine X (closed forms, or ``strict``).
+        The motions cannot determine X (closed forms, or ``strict``; every motion a pure
+        translation always).
+    CalibrationFailedError
+        ``auto``: the fit's residuals are beyond any plausible noise (:func:`fit_failure`),
+        unless ``force``.
     """
     check_setup(setup)
     checked_loss = check_loss(loss)
     if method != AUTO:
         solvers.get(method)
-    return calibrate_poses(
+    calibration = calibrate_poses(
         Poses.checked(T_base_gripper, T_cam_target, setup),
         method=method,
         pairing=cast(Pairing, pairing),  # checked where the motions are paired
@@ -138,6 +179,101 @@ def calibrate(
         fix_conventions=fix_conventions,
         seed=seed,
     )
+    return _judged(calibration, force)
+
+
+def _judged(calibration: Calibration, force: bool) -> Calibration:
+    """``calibration``, unless :func:`fit_failure` finds it failed (``auto``: a closed form,
+    run alone to compare with peers, has no inlier test, so outliers are in its residuals):
+    then CalibrationFailedError, or with ``force`` the calibration with the reason as a
+    warning."""
+    failure = fit_failure(calibration) if calibration.method == AUTO else None
+    if failure is None:
+        return calibration
+    reasons, figures = failure
+    if force:
+        return calibration.with_warnings(
+            "the fit failed (forced): " + "; ".join(reasons) + ". Do not use this result."
+        )
+    raise CalibrationFailedError(failed_fit_message(reasons), reasons=reasons, figures=figures)
+
+
+def failed_fit_message(reasons: Sequence[str], *, cli: bool = False) -> str:
+    """The message of a failed fit, in the words of its caller: the API's ``force=True``, or
+    the command line's ``--force``."""
+    force = "--force" if cli else "force=True"
+    return (
+        "the fit failed: its residuals are beyond any plausible noise: "
+        + "; ".join(reasons)
+        + ". Check that each camera pose is paired with the robot pose of the same instant and "
+        f"that both files hold full poses in metres; {force} returns the result anyway."
+    )
+
+
+def fit_failure(calibration: Calibration) -> tuple[list[str], dict[str, float]] | None:
+    """Whether a fit failed: its reasons and figures, or None when noise explains it.
+
+    A fit has failed when (over the inliers) its RMS rotation residual exceeds
+    :data:`FAILED_ROTATION_DEG`, its RMS translation residual exceeds
+    :data:`FAILED_TRANSLATION_MM` or :data:`FAILED_TRANSLATION_SPREAD` times the spread of the
+    gripper positions (RMS distance to their mean; above 10 mm), or, with the noise levels
+    estimated, the inlier test keeps fewer than :data:`FAILED_INLIER_SHARE` of the poses (with
+    levels given, a small share says the levels are too small: the report says so). The
+    estimated noise levels are given with the reasons.
+    """
+    res, inliers = calibration.residuals, calibration.inliers
+    rot, trans = float(res.rotation_rms_deg), float(res.translation_rms_mm)
+    share = float(np.mean(inliers))
+    spread_mm = _position_spread_mm(calibration)
+    figures = {
+        "rotation_rms_deg": rot,
+        "translation_rms_mm": trans,
+        "inlier_share": share,
+        "gripper_spread_mm": spread_mm,
+    }
+    reasons = []
+    if rot > FAILED_ROTATION_DEG:
+        reasons.append(
+            f"the rotation residuals are {rot:.3g} deg RMS, beyond any robot's or camera's "
+            f"error (the bound is {FAILED_ROTATION_DEG:g} deg)"
+        )
+    if trans > max(FAILED_TRANSLATION_SPREAD * spread_mm, FAILED_TRANSLATION_FLOOR_MM):
+        reasons.append(
+            f"the translation residuals are {trans:.4g} mm RMS while the gripper positions "
+            f"spread only {spread_mm:.4g} mm: the robot's translations explain nothing (a "
+            "robot file without translations, or in other units?)"
+        )
+    elif trans > FAILED_TRANSLATION_MM:
+        reasons.append(
+            f"the translation residuals are {trans:.4g} mm RMS, beyond any robot's or camera's "
+            f"error (the bound is {FAILED_TRANSLATION_MM:g} mm)"
+        )
+    estimated = calibration.noise is not None and calibration.noise.source == "estimated"
+    if estimated and share < FAILED_INLIER_SHARE:  # given levels: the share judges them
+        reasons.append(
+            f"the inlier test keeps only {int(inliers.sum())} of {len(inliers)} poses: no X "
+            "fits most of them"
+        )
+    if not reasons:
+        return None
+    if estimated:
+        assert calibration.noise is not None
+        m = calibration.noise.model
+        reasons.append(
+            "the noise levels this needs are "
+            f"{np.degrees(m.robot_rotation):.3g} deg / {1e3 * m.robot_translation:.3g} mm "
+            f"(robot) and {np.degrees(m.camera_rotation):.3g} deg / "
+            f"{1e3 * m.camera_translation:.3g} mm (camera)"
+        )
+    return reasons, figures
+
+
+def _position_spread_mm(calibration: Calibration) -> float:
+    """RMS distance of the inlier gripper positions to their mean, millimetres."""
+    if calibration.T_base_gripper is None:
+        return float("inf")
+    t = calibration.T_base_gripper[calibration.inliers, :3, 3]
+    return 1e3 * float(np.sqrt(np.mean(np.sum((t - t.mean(axis=0)) ** 2, axis=1))))
 
 
 def calibrate_poses(
@@ -161,19 +297,17 @@ def calibrate_poses(
     """
     frames = frames or Frames()
     if method != AUTO:
-        return _calibrate_closed_form(poses, solvers.get(method), pairing=pairing, frames=frames)
+        closed = _calibrate_closed_form(poses, solvers.get(method), pairing=pairing, frames=frames)
+        return closed.with_warnings(*poses.repairs)
+    _check_rotation_content(poses)
     diagnosis = diagnose(poses.T_base_gripper, poses.T_cam_target, setup=poses.setup)
-    notes: list[str] = []
+    notes: list[str] = list(poses.repairs)
     if diagnosis.findings:
         if not fix_conventions:
-            raise ConventionError(
-                "the poses break a convention: "
-                + "; ".join(f"[{f.code}] {f.message} (fix: {f.fix})" for f in diagnosis.findings)
-                + ". Pass fix_conventions=True (--fix-conventions) to apply the fixes.",
-                diagnosis.findings,
-            )
-        G, T_ct, notes = apply_fixes(poses.T_base_gripper, poses.T_cam_target, diagnosis)
-        poses = Poses(G, T_ct, poses.setup)
+            raise convention_error(diagnosis.findings)
+        G, T_ct, fixes = apply_fixes(poses.T_base_gripper, poses.T_cam_target, diagnosis)
+        notes += fixes
+        poses = Poses(G, T_ct, poses.setup, poses.repairs)
     return calibrate_auto(
         poses,
         frames=frames,
@@ -184,6 +318,26 @@ def calibrate_poses(
         doctor=diagnosis,
         notes=(*notes, *diagnosis.warnings),
     )
+
+
+def _check_rotation_content(poses: Poses) -> None:
+    """DegenerateMotionError when every motion is (nearly) a pure translation on the robot's or
+    the camera's side: no pose's rotation differs from the first one's by more than half of
+    :data:`~handeye.solvers.daniilidis.DEFAULT_MIN_ROTATION` (so no motion rotates by more than
+    it), and the rotation of X is unobservable. O(n): the angle of ``R_0^T R_i`` per pose."""
+    half = 0.5 * DEFAULT_MIN_ROTATION
+    for side, T in (("gripper", poses.T_base_gripper), ("camera", poses.C)):
+        R = T[:, :3, :3]
+        cos = (np.einsum("ji,kji->k", R[0], R) - 1.0) / 2.0
+        if np.all(cos >= np.cos(half)):
+            raise DegenerateMotionError(
+                f"the motions cannot determine X: every motion is a pure translation (no "
+                f"{side} pose rotates by more than {np.degrees(half):.3g} degrees from the "
+                "first one), so the rotation of X is unobservable, and its translation with it. "
+                "Add motions that rotate the gripper about two different axes (tilt the tool "
+                "by 20 degrees or more, in two directions).",
+                unobservable=["rotation", "translation"],
+            )
 
 
 def _calibrate_closed_form(
@@ -248,7 +402,9 @@ def calibrate_auto(
 
     ``doctor`` (the convention doctor's report on the poses as given) and ``notes`` (fixes
     applied, the doctor's warnings) go into the result after the pipeline's own warnings.
+    Motions that are all pure translations raise DegenerateMotionError first.
     """
+    _check_rotation_content(poses)
     robust = _robust_start(poses, seed)
     closed = _closed_start(poses, robust.inliers, strict)
     fitted = _fit_with_inlier_test(poses, robust, closed, noise, loss)

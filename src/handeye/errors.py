@@ -11,6 +11,10 @@ command line) can catch the known ones at one boundary:
   mixed units, swapped files, quaternion order); it carries the findings and their fixes.
 - :class:`DegenerateMotionError`: the data is well formed but the motions cannot determine the
   unknown transform. The message says which part is unobservable and which motion to add.
+- :class:`CalibrationFailedError`: a fit was computed, but its residuals are beyond anything
+  noise explains (poses paired with the wrong instants, a robot file without translations, most
+  poses outliers). The message gives the reason and the figures; ``force=True`` (``--force``)
+  returns the result with a warning instead.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from __future__ import annotations
 from typing import Any
 
 __all__ = [
+    "CalibrationFailedError",
     "ConventionError",
     "DegenerateMotionError",
     "HandEyeError",
@@ -56,6 +61,25 @@ class DegenerateMotionError(HandEyeError):
         super().__init__(message)
         self.unobservable = list(unobservable or [])
         self.axis = axis
+
+
+class CalibrationFailedError(HandEyeError):
+    """The fit's residuals are beyond any plausible noise: the result would look like success.
+
+    Attributes
+    ----------
+    reasons:
+        One sentence per failed test, with its figures.
+    figures:
+        The figures judged (residual RMS in degrees and millimetres, inlier share, ...).
+    """
+
+    def __init__(
+        self, message: str, *, reasons: list[str], figures: dict[str, float] | None = None
+    ) -> None:
+        super().__init__(message)
+        self.reasons = list(reasons)
+        self.figures = dict(figures or {})
 
 
 class ConventionError(InputError):

@@ -11,14 +11,26 @@ from numpy.typing import NDArray
 
 from handeye.errors import InputError
 from handeye.motions import SETUPS, Setup, camera_chain
-from handeye.validation import check_same_length, check_transforms
+from handeye.validation import check_same_length, repaired_transforms
 
-__all__ = ["MIN_POSES", "Poses", "check_setup"]
+__all__ = ["MIN_POSES", "Poses", "check_pose_count", "check_setup"]
 
 Array = NDArray[np.float64]
 
 #: Poses a calibration needs at least (two motions).
 MIN_POSES = 3
+
+
+def check_pose_count(n: int) -> None:
+    """InputError unless ``n >= MIN_POSES``: X has 6 unknowns and one motion (a pair of poses)
+    determines only 5 of them (its rotation axis leaves the rotation about it and the
+    translation along it free), so two motions about different axes are needed."""
+    if n < MIN_POSES:
+        raise InputError(
+            f"at least {MIN_POSES} poses are needed, got {n}: a calibration needs two motions "
+            "(pairs of poses) that rotate about different axes, since one motion leaves the "
+            "rotation of X about its axis and the translation along it free"
+        )
 
 
 def check_setup(setup: str) -> Setup:
@@ -43,6 +55,9 @@ class Poses:
         (n, 4, 4) target poses in the camera frame, metres.
     setup:
         The setup.
+    repairs:
+        Warnings of the repairs made at the door (rotations replaced by the nearest rotation,
+        :func:`~handeye.validation.repaired_transforms`).
     C:
         (n, 4, 4) the camera side of the chain, :func:`~handeye.motions.camera_chain`:
         ``T_cam_target`` eye-in-hand, its inverse eye-to-hand.
@@ -51,6 +66,7 @@ class Poses:
     T_base_gripper: Array
     T_cam_target: Array
     setup: Setup
+    repairs: tuple[str, ...] = ()
     C: Array = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -60,19 +76,20 @@ class Poses:
     def checked(
         cls, T_base_gripper: npt.ArrayLike, T_cam_target: npt.ArrayLike, setup: str
     ) -> Poses:
-        """The poses after every check of :mod:`handeye.validation`: shapes, rigid transforms,
-        equal lengths, at least :data:`MIN_POSES`, a known setup (InputError otherwise)."""
+        """The poses after every check of :mod:`handeye.validation`: shapes, rigid transforms
+        (printed rotations repaired, :func:`~handeye.validation.repaired_transforms`), equal
+        lengths, at least :data:`MIN_POSES`, a known setup (InputError otherwise)."""
         checked_setup = check_setup(setup)
-        G = check_transforms(T_base_gripper, "T_base_gripper")
-        T = check_transforms(T_cam_target, "T_cam_target")
+        G, robot_repair = repaired_transforms(T_base_gripper, "T_base_gripper")
+        T, camera_repair = repaired_transforms(T_cam_target, "T_cam_target")
         check_same_length(G, T, "T_base_gripper", "T_cam_target")
-        if len(G) < MIN_POSES:
-            raise InputError(f"at least 3 poses are needed (2 motions); got {len(G)}")
-        return cls(G, T, checked_setup)
+        check_pose_count(len(G))
+        repairs = tuple(w for w in (robot_repair, camera_repair) if w)
+        return cls(G, T, checked_setup, repairs)
 
     def __len__(self) -> int:
         return len(self.T_base_gripper)
 
     def take(self, mask: NDArray[np.bool_]) -> Poses:
         """The poses where ``mask`` (n,) is true."""
-        return Poses(self.T_base_gripper[mask], self.T_cam_target[mask], self.setup)
+        return Poses(self.T_base_gripper[mask], self.T_cam_target[mask], self.setup, self.repairs)

@@ -12,6 +12,7 @@ from numpy.typing import NDArray
 from handeye._version import __version__
 from handeye.diagnostics import Residuals
 from handeye.diagnostics.doctor import Diagnosis
+from handeye.frames import check_frame_name
 from handeye.geometry import quat_from_matrix
 from handeye.motions import Setup
 from handeye.records import (
@@ -31,12 +32,17 @@ Array = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class Frames:
-    """Names of the four frames, as the user's stack calls them (used by exports)."""
+    """Names of the four frames, as the user's stack calls them (used by exports); each is
+    checked by :func:`handeye.frames.check_frame_name` (InputError naming the field)."""
 
     base: str = "base"
     gripper: str = "gripper"
     camera: str = "camera"
     target: str = "target"
+
+    def __post_init__(self) -> None:
+        for name in ("base", "gripper", "camera", "target"):
+            check_frame_name(getattr(self, name), f"Frames.{name}")
 
     def of_X(self, setup: Setup) -> tuple[str, str]:
         """(parent, child) of X: gripper->camera (eye-in-hand) or gripper->target."""
@@ -202,6 +208,17 @@ class Calibration:
             "diagnostics": self.diagnostics,
             "warnings": list(self.warnings),
         }
+
+    def __repr__(self) -> str:
+        """One line: setup, method, poses (inliers), residual RMS and the translation of X (mm);
+        ``str()`` (``print``) is the full summary."""
+        t = 1e3 * self.X[:3, 3]
+        return (
+            f"<Calibration {self.setup}, method {self.method}, {int(self.inliers.sum())} of "
+            f"{self.n_poses} poses, residuals {self.residuals.rotation_rms_deg:.3f} deg / "
+            f"{self.residuals.translation_rms_mm:.2f} mm RMS, "
+            f"X.t = [{t[0]:.2f}, {t[1]:.2f}, {t[2]:.2f}] mm>"
+        )
 
     def __str__(self) -> str:
         (xp, xc), (yp, yc) = self.frames.of_X(self.setup), self.frames.of_Y(self.setup)

@@ -1,10 +1,18 @@
 """Validation at the public door: check once, then trust the arrays inside.
 
-A transform is accepted when it has shape (4, 4), every entry is finite, the last row is
+A transform is accepted when it has shape (4, 4), every entry is finite, its translation is at
+most ``MAX_TRANSLATION`` metres along each axis (no robot or camera pose is further away: a
+larger value is a corrupted or misread entry, and would overflow the solvers), the last row is
 ``0 0 0 1`` (to ``LAST_ROW_ATOL``), the rotation block is orthonormal (``max |R^T R - I| <=
 ROTATION_ATOL``) and its determinant is positive (a determinant of -1 is a reflection, often a
 left-handed frame or a transposed matrix). Every message names the array, the pose index and the
 offending value.
+
+Printed rotations (:func:`repaired_transforms`, the policy of :func:`handeye.calibrate` and of
+the pose files): a rotation block off orthonormal by at most ``REPAIR_ATOL`` (1e-3, which
+matrices printed with 4 or more decimals always meet) is replaced by the nearest rotation
+``U V^T`` (SVD ``R = U S V^T``), with a warning when beyond ``ROTATION_ATOL`` (arithmetic
+rounding); beyond ``REPAIR_ATOL`` it is an error.
 """
 
 from __future__ import annotations
@@ -15,10 +23,24 @@ from numpy.typing import NDArray
 
 from handeye.errors import InputError
 
-__all__ = ["LAST_ROW_ATOL", "ROTATION_ATOL", "check_same_length", "check_transforms"]
+__all__ = [
+    "LAST_ROW_ATOL",
+    "MAX_TRANSLATION",
+    "REPAIR_ATOL",
+    "ROTATION_ATOL",
+    "check_same_length",
+    "check_transforms",
+    "repaired_transforms",
+]
 
-#: Largest accepted ``max |R^T R - I|``: rotations printed with 7 or more significant digits pass.
+#: Largest accepted ``max |R^T R - I|`` as given: rotations printed with 7 or more significant
+#: digits pass unchanged.
 ROTATION_ATOL = 1e-6
+#: Largest ``max |R^T R - I|`` that :func:`repaired_transforms` replaces by the nearest rotation
+#: (with a warning beyond ``ROTATION_ATOL``); a 6-decimal matrix is off by at most about 3e-6.
+REPAIR_ATOL = 1e-3
+#: Largest accepted translation entry, metres (1000 km: no robot or camera pose is further).
+MAX_TRANSLATION = 1e6
 #: Largest accepted deviation of the last row from ``0 0 0 1``.
 LAST_ROW_ATOL = 1e-9
 
@@ -50,11 +72,19 @@ def check_transforms(
 
 
 def _check_chunk(arr: NDArray[np.float64], name: str, rotation_atol: float, offset: int) -> None:
-
     if not np.isfinite(arr).all():
         i, r, c = (int(k) for k in np.argwhere(~np.isfinite(arr))[0])
         raise InputError(
             f"{name}[{i + offset}] has a non-finite entry ({arr[i, r, c]} at row {r}, column {c})"
+        )
+
+    size = np.abs(arr[:, :3, 3]).max(axis=-1, initial=0.0)
+    if size.max(initial=0.0) > MAX_TRANSLATION:
+        i = int(np.argmax(size > MAX_TRANSLATION))
+        t = ", ".join(f"{v:.6g}" for v in arr[i, :3, 3])
+        raise InputError(
+            f"{name}[{i + offset}]: translation [{t}] is beyond {MAX_TRANSLATION:g} m: no robot "
+            "or camera pose is that far (a corrupted entry, or the wrong units?)"
         )
 
     last_row_err = np.abs(arr[:, 3, :] - _LAST_ROW)
@@ -79,6 +109,44 @@ def _check_chunk(arr: NDArray[np.float64], name: str, rotation_atol: float, offs
             f"{name}[{i + offset}]: rotation part has determinant {det[i]:.3f}: a reflection, "
             "not a rotation (a left-handed frame, or a transposed matrix)"
         )
+
+
+def repaired_transforms(
+    T: npt.ArrayLike, name: str = "T"
+) -> tuple[NDArray[np.float64], str | None]:
+    """``T`` (n, 4, 4) checked as by :func:`check_transforms` with the rotation tolerance
+    :data:`REPAIR_ATOL`, each rotation block off orthonormal by more than :data:`ROTATION_ATOL`
+    replaced by the nearest rotation ``U V^T`` (SVD ``R = U S V^T``), and the warning that says
+    so (None when nothing was replaced).
+
+    Examples
+    --------
+    >>> T = np.eye(4)[None].copy()
+    >>> T[0, 0, 1] = 2e-4  # a rotation printed with too few digits
+    >>> T, warning = repaired_transforms(T)
+    >>> print(warning)
+    T[0]: rotation off orthonormal by up to 2.0e-04 (max |R^T R - I|, as printed
+    matrices are); replaced by the nearest rotation
+    >>> float(np.abs(T[0, :3, :3].T @ T[0, :3, :3] - np.eye(3)).max()) < 1e-15
+    True
+    """
+    arr = check_transforms(T, name, rotation_atol=REPAIR_ATOL)
+    R = arr[:, :3, :3]
+    defect = np.abs(np.einsum("kji,kjl->kil", R, R) - _EYE3).max(axis=(-2, -1), initial=0.0)
+    off = np.flatnonzero(defect > ROTATION_ATOL)
+    if off.size == 0:
+        return arr, None
+    arr = arr.copy()
+    U, _, Vt = np.linalg.svd(R[off])
+    arr[off, :3, :3] = U @ Vt
+    shown = ", ".join(f"{name}[{i}]" for i in off[:3]) + (
+        f" and {off.size - 3} more" if off.size > 3 else ""
+    )
+    warning = (
+        f"{shown}: rotation off orthonormal by up to {defect.max():.1e} (max |R^T R - I|, "
+        f"as printed matrices are); replaced by the nearest rotation"
+    )
+    return arr, warning
 
 
 def _determinants(R: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from handeye.calibration import failed_fit_message
 from handeye.cli.common import (
     EXPORTS,
     Inputs,
@@ -24,9 +25,11 @@ from handeye.cli.common import (
     write_outputs,
 )
 from handeye.cli.detect import default_cache_dir, detect_with_progress, read_robot
-from handeye.errors import ConventionError, InputError
+from handeye.diagnostics.doctor import convention_error
+from handeye.errors import CalibrationFailedError, ConventionError, InputError
 from handeye.estimation.model import LOSSES
 from handeye.motions import PAIRINGS, SETUPS
+from handeye.poses import Poses
 
 Array = NDArray[np.float64]
 
@@ -42,7 +45,8 @@ examples:
   handeye calibrate --robot RobotPosesVec.txt --images kuka_2/ --board chessboard:17x24:0.015 \\
                     -o result.json --report report.html    # image k pairs with robot pose k
 
-exit codes: 0 success, 1 calibration failed (degenerate motion), 2 bad usage or bad input
+exit codes: 0 success, 1 calibration failed (degenerate motion, or a failed fit: residuals
+beyond any plausible noise, unless --force), 2 bad usage or bad input, 3 internal error
 """
 
 
@@ -109,6 +113,12 @@ def add_calibration_arguments(p: argparse.ArgumentParser, methods: list[str]) ->
         action="store_true",
         help="apply the convention doctor's fixes (inverted poses, swapped files, "
         "units, quaternion order) instead of stopping with the fix to make",
+    )
+    model.add_argument(
+        "--force",
+        action="store_true",
+        help="poses from files or a bag: return a failed fit (residuals beyond any plausible "
+        "noise) with a warning, instead of failing with exit 1",
     )
     model.add_argument(
         "--seed", type=nonnegative_int, default=0, help="seed of the robust start (default 0)"
@@ -192,20 +202,30 @@ def run(args: argparse.Namespace) -> int:
     if args.images or args.board:
         return run_images(args, exports, noise, frames)
     inputs = read_inputs(args)
+    Poses.checked(inputs.T_base_gripper, inputs.T_cam_target, args.setup)  # before the doctor
     G, T, notes = _quaternion_order_fixed(args, inputs)
-    calibration = handeye.calibrate(
-        G,
-        T,
-        setup=args.setup,
-        method=args.method,
-        pairing=args.pairing,
-        frames=frames,
-        noise=noise,
-        loss=args.loss,
-        strict=args.strict,
-        fix_conventions=args.fix_conventions,
-        seed=args.seed,
-    )
+    try:
+        calibration = handeye.calibrate(
+            G,
+            T,
+            setup=args.setup,
+            method=args.method,
+            pairing=args.pairing,
+            frames=frames,
+            noise=noise,
+            loss=args.loss,
+            strict=args.strict,
+            fix_conventions=args.fix_conventions,
+            seed=args.seed,
+            force=args.force,
+        )
+    except ConventionError as exc:  # the same findings, in the command line's words
+        raise convention_error(exc.findings, cli=True) from None
+    except CalibrationFailedError as exc:  # a failed fit is a failed calibration: exit 1
+        if args.debug:
+            raise
+        print(f"handeye: error: {failed_fit_message(exc.reasons, cli=True)}", file=sys.stderr)
+        return 1
     calibration = calibration.with_warnings(*notes)
     result = calibration.to_dict()
     result["inputs"] = inputs.description
@@ -246,10 +266,10 @@ def _quaternion_order_fixed(
     )
     order = [f for f in diagnosis.findings if f.code == "quaternion-order"]
     if order and not args.fix_conventions:
-        raise ConventionError(
-            "; ".join(f"[{f.code}] {f.message} (fix: {f.fix})" for f in diagnosis.findings)
-            + ". Give --quaternion-order, or --fix-conventions to apply the fixes.",
+        raise convention_error(
             diagnosis.findings,
+            cli=True,
+            closing="Give --quaternion-order, or --fix-conventions to apply the fixes.",
         )
     for f in order:
         if "robot" in f.fix and inputs.robot_reordered is not None:

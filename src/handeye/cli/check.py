@@ -36,11 +36,16 @@ def add_parser(commands: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     import handeye
-    from handeye.validation import check_transforms
+    from handeye.diagnostics.doctor import fix_text
+    from handeye.poses import check_pose_count
+    from handeye.validation import check_same_length, repaired_transforms
 
     inputs = read_inputs(args)
-    G = check_transforms(inputs.T_base_gripper, "robot poses")
-    T = check_transforms(inputs.T_cam_target, "camera poses")
+    G, robot_repair = repaired_transforms(inputs.T_base_gripper, "robot poses")
+    T, camera_repair = repaired_transforms(inputs.T_cam_target, "camera poses")
+    check_same_length(G, T, "robot poses", "camera poses")
+    check_pose_count(len(G))
+    inputs.notes += [w for w in (robot_repair, camera_repair) if w]
     diagnosis = handeye.diagnose(
         G,
         T,
@@ -60,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"handeye check: {len(diagnosis.findings)} finding(s) ({args.setup}):")
         for f in diagnosis.findings:
             print(f"  [{f.code}] {f.message}")
-            print(f"      fix: {f.fix}")
+            print(f"      fix: {fix_text(f, cli=True)}")
     if not args.json:
         for warning in diagnosis.warnings:
             print(f"  warning: {warning}")

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from handeye.errors import ConventionError
 from handeye.estimation.robust import congruence_outliers
 from handeye.geometry import (
     quat_conjugate,
@@ -45,7 +46,15 @@ from handeye.geometry import (
 from handeye.motions import PoseMotions, camera_chain
 from handeye.solvers.daniilidis import DEGENERATE_SPREAD, axis_spread
 
-__all__ = ["CODES", "Diagnosis", "Finding", "apply_fixes", "diagnose"]
+__all__ = [
+    "CODES",
+    "Diagnosis",
+    "Finding",
+    "apply_fixes",
+    "convention_error",
+    "diagnose",
+    "fix_text",
+]
 
 Array = NDArray[np.float64]
 
@@ -106,6 +115,34 @@ class Finding:
         if self.scale is not None:
             out["scale"] = self.scale
         return out
+
+
+def fix_text(finding: Finding, *, cli: bool = False) -> str:
+    """The fix of ``finding`` in the words of its caller: the API's (``finding.fix``), or the
+    command line's (``cli``): a units mix-up of millimetres and metres is fixed there by
+    ``--robot-units mm`` or ``--camera-units mm``."""
+    scale = finding.scale
+    millimetres = scale is not None and np.isclose(max(scale, 1.0 / scale), 1000.0)
+    if cli and finding.code == "units-mismatch" and scale is not None and millimetres:
+        which = "robot" if scale > 1.0 else "camera"
+        return f"give --{which}-units mm (the {which} translations are in millimetres)"
+    return finding.fix
+
+
+def convention_error(
+    findings: list[Finding], *, cli: bool = False, closing: str | None = None
+) -> ConventionError:
+    """The :class:`~handeye.errors.ConventionError` of ``findings``, each with its fix, in the
+    words of the caller (:func:`fix_text`): the API says ``fix_conventions=True``, the command
+    line ``--fix-conventions``; ``closing`` replaces the last sentence."""
+    if closing is None:
+        closing = (
+            "Give --fix-conventions to apply the fixes."
+            if cli
+            else "Pass fix_conventions=True to apply the fixes."
+        )
+    listed = "; ".join(f"[{f.code}] {f.message} (fix: {fix_text(f, cli=cli)})" for f in findings)
+    return ConventionError(f"the poses break a convention: {listed}. {closing}", findings)
 
 
 @dataclass(frozen=True)

@@ -24,25 +24,23 @@ Modules: ``markup`` (escaping, numbers), ``svg`` (drawing helpers), one module p
 ``page`` (the document and its stylesheet).
 """
 
-from __future__ import annotations
+import datetime as _dt
+import os as _os
+from typing import Any as _Any
 
-import datetime as dt
-import os
-from typing import Any
-
-from handeye.result import CalibrationResult
+from handeye.result import CalibrationResult as _CalibrationResult
 
 __all__ = ["render_report", "write_report"]
 
 
 def render_report(
-    calibration: CalibrationResult,
+    calibration: _CalibrationResult,
     *,
     title: str | None = None,
-    images: list[dict[str, Any]] | None = None,
-    intrinsics: dict[str, Any] | None = None,
-    reprojection_px: dict[str, Any] | None = None,
-    generated: dt.datetime | None = None,
+    images: list[dict[str, _Any]] | None = None,
+    intrinsics: dict[str, _Any] | None = None,
+    reprojection_px: dict[str, _Any] | None = None,
+    generated: _dt.datetime | None = None,
 ) -> str:
     """The report of ``calibration`` as one self-contained HTML document.
 
@@ -96,13 +94,13 @@ def render_report(
 
 
 def write_report(
-    path: str | os.PathLike[str],
-    calibration: CalibrationResult,
+    path: str | _os.PathLike[str],
+    calibration: _CalibrationResult,
     *,
     title: str | None = None,
-    images: list[dict[str, Any]] | None = None,
-    intrinsics: dict[str, Any] | None = None,
-    reprojection_px: dict[str, Any] | None = None,
+    images: list[dict[str, _Any]] | None = None,
+    intrinsics: dict[str, _Any] | None = None,
+    reprojection_px: dict[str, _Any] | None = None,
 ) -> None:
     """Write :func:`render_report` to ``path`` atomically: a reader sees the old file or the new
     one, never half of either (a temporary file in the same directory, then ``os.replace``).
