@@ -106,6 +106,19 @@ def test_a_single_nan_is_the_validations_error():
         handeye.calibrate(G, d.T_cam_target)
 
 
+@pytest.mark.parametrize(
+    "levels", [(1, 1, 1, 5e-307), (1e300,) * 4, (1, 1, 1, 1e-9), (100, 1, 1, 1), (1, 1, 1, 1e4)]
+)
+def test_noise_levels_beyond_any_robot_or_camera_are_refused(tmp_path, capsys, levels):
+    d = simulate(8, rng=8, setup="eye-to-hand")
+    noise = handeye.NoiseModel.from_degrees_mm(*levels)
+    with pytest.raises(InputError, match=r"noise level .* is outside"):  # a LinAlgError before
+        handeye.calibrate(d.T_base_gripper, d.T_cam_target, setup="eye-to-hand", noise=noise)
+    argv = [*files(tmp_path, d.T_base_gripper, d.T_cam_target), "--setup", "eye-to-hand"]
+    code, _, err = run(capsys, "calibrate", *argv, "--noise", ",".join(map(str, levels)))
+    assert code == 2 and "noise level" in err  # the CLI checks the upper bounds first
+
+
 # item 4: failed fits ------------------------------------------------------------------------
 
 

@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 from handeye import solvers
 from handeye.diagnostics import pose_residuals
 from handeye.diagnostics.doctor import Diagnosis, apply_fixes, convention_error, diagnose
-from handeye.errors import CalibrationFailedError, DegenerateMotionError
+from handeye.errors import CalibrationFailedError, DegenerateMotionError, InputError
 from handeye.estimation.likelihood import Fit, fit_maximum_likelihood
 from handeye.estimation.model import Loss, NoiseModel, check_loss
 from handeye.estimation.noise import NoiseEstimate, chain_mahalanobis, estimate_noise
@@ -64,6 +64,10 @@ FEW_POSES = 10
 FEW_POSES_WARNING = "the noise levels are estimated from only"
 #: Rounds of (inlier test, noise estimate, fit) until the inliers no longer change.
 MAX_INLIER_ROUNDS = 3
+#: Accepted range of a given rotation noise level (1 sigma, degrees) and of a translation one
+#: (millimetres): beyond it the weights of the fit overflow or its normal equations are singular.
+NOISE_RANGE_DEG = (1e-4, 90.0)
+NOISE_RANGE_MM = (1e-4, 1e3)
 
 # The failed-fit test (:func:`fit_failure`): residuals no plausible noise explains. The figures
 # are far beyond the noisiest regimes of the tests and benchmarks (0.5 deg / 5 mm camera noise
@@ -123,7 +127,9 @@ def calibrate(
         Frame names for the result and the exports.
     noise:
         ``auto`` only: the noise levels of the robot and the camera; estimated from the data
-        when not given (the result says which).
+        when not given (the result says which). Rotation levels within
+        :data:`NOISE_RANGE_DEG` (1e-4 to 90 degrees), translation levels within
+        :data:`NOISE_RANGE_MM` (1e-4 to 1000 mm).
     loss:
         ``auto`` only: robust loss of the final refinement, ``"none"`` (Gaussian, the most
         accurate once outliers are removed), ``"huber"`` or ``"cauchy"`` (heavy tails).
@@ -173,13 +179,28 @@ def calibrate(
         method=method,
         pairing=cast(Pairing, pairing),  # checked where the motions are paired
         frames=frames,
-        noise=noise.checked() if noise else None,
+        noise=_noise_in_range(noise.checked()) if noise else None,
         loss=checked_loss,
         strict=strict,
         fix_conventions=fix_conventions,
         seed=seed,
     )
     return _judged(calibration, force)
+
+
+def _noise_in_range(noise: NoiseModel) -> NoiseModel:
+    """``noise`` when every level is within :data:`NOISE_RANGE_DEG` / :data:`NOISE_RANGE_MM`
+    (InputError naming the level otherwise)."""
+    levels = noise.to_dict()
+    for name, value in levels.items():
+        low, high = NOISE_RANGE_DEG if name.endswith("_deg") else NOISE_RANGE_MM
+        if not low <= value <= high:
+            unit = "degrees" if name.endswith("_deg") else "mm"
+            raise InputError(
+                f"noise level {name} = {value:.3g} is outside {low:g} to {high:g} {unit}: no "
+                "robot or camera is that precise or that imprecise (1 sigma per axis)"
+            )
+    return noise
 
 
 def _judged(calibration: Calibration, force: bool) -> Calibration:
