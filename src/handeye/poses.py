@@ -11,7 +11,12 @@ from numpy.typing import NDArray
 
 from handeye.errors import InputError
 from handeye.motions import SETUPS, Setup, camera_chain
-from handeye.validation import check_same_length, repaired_transforms
+from handeye.validation import (
+    REPAIR_ATOL,
+    check_same_length,
+    check_transforms,
+    nearest_rotations,
+)
 
 __all__ = ["MIN_POSES", "Poses", "check_pose_count", "check_setup"]
 
@@ -80,8 +85,10 @@ class Poses:
         (printed rotations repaired, :func:`~handeye.validation.repaired_transforms`), equal
         lengths, at least :data:`MIN_POSES`, a known setup (InputError otherwise)."""
         checked_setup = check_setup(setup)
-        G, robot_repair = repaired_transforms(T_base_gripper, "T_base_gripper")
-        T, camera_repair = repaired_transforms(T_cam_target, "T_cam_target")
+        G = check_transforms(T_base_gripper, "T_base_gripper", rotation_atol=REPAIR_ATOL)
+        T = check_transforms(T_cam_target, "T_cam_target", rotation_atol=REPAIR_ATOL)
+        G, robot_repair = nearest_rotations(G, "T_base_gripper")
+        T, camera_repair = nearest_rotations(T, "T_cam_target")
         check_same_length(G, T, "T_base_gripper", "T_cam_target")
         check_pose_count(len(G))
         repairs = tuple(w for w in (robot_repair, camera_repair) if w)

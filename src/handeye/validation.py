@@ -30,6 +30,7 @@ __all__ = [
     "ROTATION_ATOL",
     "check_same_length",
     "check_transforms",
+    "nearest_rotations",
     "repaired_transforms",
 ]
 
@@ -130,7 +131,16 @@ def repaired_transforms(
     >>> float(np.abs(T[0, :3, :3].T @ T[0, :3, :3] - np.eye(3)).max()) < 1e-15
     True
     """
-    arr = check_transforms(T, name, rotation_atol=REPAIR_ATOL)
+    return nearest_rotations(check_transforms(T, name, rotation_atol=REPAIR_ATOL), name)
+
+
+def nearest_rotations(
+    arr: NDArray[np.float64], name: str = "T"
+) -> tuple[NDArray[np.float64], str | None]:
+    """Transforms ``arr`` (n, 4, 4), checked with the tolerance :data:`REPAIR_ATOL`, with each
+    rotation block off orthonormal by more than :data:`ROTATION_ATOL` replaced by the nearest
+    rotation ``U V^T`` (SVD ``R = U S V^T``; a copy when any is), and the warning that says so
+    (None when none is)."""
     R = arr[:, :3, :3]
     defect = np.abs(np.einsum("kji,kjl->kil", R, R) - _EYE3).max(axis=(-2, -1), initial=0.0)
     off = np.flatnonzero(defect > ROTATION_ATOL)
