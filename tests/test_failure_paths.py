@@ -265,3 +265,12 @@ def test_a_rotation_is_not_mistaken_for_pure_translation():
         except DegenerateMotionError as e:
             assert "pure translation" not in str(e)
             raise
+
+
+def test_five_poses_four_of_them_outliers_never_look_like_success():
+    for seed in range(8):  # before: seeds 3 and 5 returned a wrong X with exit 0
+        d = simulate(5, rng=seed, outlier_fraction=0.8)
+        with pytest.raises((CalibrationFailedError, handeye.ConventionError)) as e:
+            handeye.calibrate(d.T_base_gripper, d.T_cam_target)
+        if isinstance(e.value, handeye.ConventionError):  # no unit factor: the pairing named
+            assert "paired with the wrong robot poses" in str(e.value)

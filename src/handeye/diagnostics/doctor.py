@@ -708,7 +708,13 @@ def _units(step: _Step) -> _Step:
             f"are {off:.4g} times larger than the motions' geometry allows",
             {"scale": scale, "scale_std": scale_sd, "nearest_known": snapped},
             f"give the {which} translations in metres "
-            f"(divide them by {max(snapped, 1 / snapped):.4g})",
+            f"(divide them by {max(snapped, 1 / snapped):.4g})"
+            + (
+                ""
+                if name
+                else "; if both files are in metres, look for camera poses paired with the "
+                "wrong robot poses (most poses outliers also give no common unit factor)"
+            ),
             scale=snapped,
         )
         return _Step(step.G, step.T, step.fit, (finding,), figures=figures)
