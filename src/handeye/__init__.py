@@ -11,12 +11,19 @@ from handeye import geometry, motions, solvers
 from handeye._version import __version__
 from handeye.calibration import calibrate
 from handeye.diagnostics.doctor import diagnose
-from handeye.errors import ConventionError, DegenerateMotionError, HandEyeError, InputError
+from handeye.errors import (
+    CalibrationFailedError,
+    ConventionError,
+    DegenerateMotionError,
+    HandEyeError,
+    InputError,
+)
 from handeye.estimation.model import NoiseModel
 from handeye.result import Calibration, Frames
 
 __all__ = [
     "Calibration",
+    "CalibrationFailedError",
     "ConventionError",
     "DegenerateMotionError",
     "Frames",
