@@ -231,7 +231,7 @@ def test_cache_second_run_does_not_detect(
     assert data["format"] == "handeye-detections" and data["version"] == 1
     assert len(data["entries"]) == len(views)
 
-    def no_detection(path: Path, board: Board) -> Detection:
+    def no_detection(path: Path, board: Board, limits: object = None) -> Detection:
         raise AssertionError(f"detector called for {path}")
 
     monkeypatch.setattr(detection_module, "_detect_one", no_detection)
@@ -258,9 +258,9 @@ def test_cache_detects_again_when_the_file_changes(
     calls: list[str] = []
     real = detection_module._detect_one
 
-    def counting(path: Path, board: Board) -> Detection:
+    def counting(path: Path, board: Board, limits: object = None) -> Detection:
         calls.append(path.name)
-        return real(path, board)
+        return real(path, board, None)
 
     monkeypatch.setattr(detection_module, "_detect_one", counting)
     again = detect_board(copies, "chessboard:9x6:0.02", workers=1, cache_dir=tmp_path)

@@ -23,7 +23,12 @@ from handeye.cli.common import (
     read_inputs,
     write_outputs,
 )
-from handeye.cli.detect import default_cache_dir, detect_with_progress, read_robot
+from handeye.cli.detect import (
+    add_image_limit_arguments,
+    default_cache_dir,
+    detect_with_progress,
+    read_robot,
+)
 from handeye.errors import ConventionError, InputError
 from handeye.estimation.model import LOSSES
 from handeye.motions import PAIRINGS, SETUPS
@@ -177,6 +182,7 @@ def add_image_arguments(p: argparse.ArgumentParser) -> None:
         help=f"detection cache (default {default_cache_dir()})",
     )
     images.add_argument("--no-cache", action="store_true", help="detect without the cache")
+    add_image_limit_arguments(images)
 
 
 def run(args: argparse.Namespace) -> int:

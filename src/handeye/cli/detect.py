@@ -93,8 +93,30 @@ def add_parser(commands: Any) -> None:
         "--cache-dir", metavar="DIR", help=f"detection cache (default {default_cache_dir()})"
     )
     run_options.add_argument("--no-cache", action="store_true", help="detect without the cache")
+    add_image_limit_arguments(run_options)
     p.add_argument("--json", action="store_true", help="print the per-image report as JSON")
     p.set_defaults(run=run)
+
+
+def add_image_limit_arguments(group: Any) -> None:
+    """``--max-image-pixels N`` and ``--max-image-bytes N``: the caps of an image, checked from its
+    header and file size before it is decoded (an image over a cap is not used, "too large")."""
+    from handeye.vision.imagefile import MAX_IMAGE_BYTES, MAX_IMAGE_PIXELS
+
+    group.add_argument(
+        "--max-image-pixels",
+        type=positive_int,
+        default=MAX_IMAGE_PIXELS,
+        metavar="N",
+        help=f"largest image, width x height (default {MAX_IMAGE_PIXELS})",
+    )
+    group.add_argument(
+        "--max-image-bytes",
+        type=positive_int,
+        default=MAX_IMAGE_BYTES,
+        metavar="N",
+        help=f"largest image file, bytes (default {MAX_IMAGE_BYTES})",
+    )
 
 
 def read_robot(args: argparse.Namespace) -> tuple[NDArray[np.float64], str]:
@@ -126,8 +148,13 @@ def detect_with_progress(
             "image k pairs with robot pose k (images in natural order of their names), so the "
             "counts must be equal"
         )
+    from handeye.vision.imagefile import ImageLimits
+
     cache = None if args.no_cache else (args.cache_dir or default_cache_dir())
-    found = iter_detections(paths, args.board, workers=args.workers, cache_dir=cache)
+    limits = ImageLimits(args.max_image_pixels, args.max_image_bytes)
+    found = iter_detections(
+        paths, args.board, workers=args.workers, cache_dir=cache, image_limits=limits
+    )
     detections = list(progress(found, len(paths), "detecting"))
     return detections, parse_board(detections[0].board)
 

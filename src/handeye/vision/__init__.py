@@ -1,7 +1,8 @@
 """Layer 7 edge: calibration boards in images (OpenCV).
 
 ``boards`` (the SPEC grammar, target frames, corner layouts), ``detection`` (corners in images,
-in parallel, cached), ``ippe`` (the two poses of a planar target), ``intrinsics`` (camera models,
+in parallel, cached), ``imagefile`` (image files read within pixel and byte caps), ``ippe``
+(the two poses of a planar target), ``intrinsics`` (camera models,
 their files, calibration), ``pnp`` (``T_cam_target`` per image, with every candidate a planar
 target allows), ``selection`` (each image's candidate chosen by consistency with the robot),
 ``pipeline`` (images and robot poses to X and Y, refined on the corners:
@@ -29,6 +30,7 @@ from handeye.vision.detection import (
     list_images,
     resolve_board,
 )
+from handeye.vision.imagefile import ImageLimits
 from handeye.vision.intrinsics import (
     Intrinsics,
     calibrate_intrinsics,
@@ -59,6 +61,7 @@ __all__ = [
     "Chessboard",
     "Detection",
     "ImageCalibration",
+    "ImageLimits",
     "Intrinsics",
     "PnPResult",
     "PoseCandidate",

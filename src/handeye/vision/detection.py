@@ -60,6 +60,7 @@ from handeye.vision.boards import (
     parse_board,
     require_opencv,
 )
+from handeye.vision.imagefile import TOO_LARGE, ImageLimits, read_gray
 
 __all__ = [
     "CACHE_FILE",
@@ -197,6 +198,7 @@ def detect_board(
     *,
     workers: int | None = None,
     cache_dir: str | os.PathLike[str] | None = None,
+    image_limits: ImageLimits | None = None,
 ) -> list[Detection]:
     """Detect the board's corners in every image.
 
@@ -212,6 +214,10 @@ def detect_board(
         own threading as configured).
     cache_dir:
         Directory of the detection cache (created if needed); None for no cache.
+    image_limits:
+        The pixel and byte caps of an image (:class:`~handeye.vision.imagefile.ImageLimits`;
+        None for the defaults): an image over a cap is not decoded, its Detection says
+        "too large (...)" (and is not cached).
 
     Returns
     -------
@@ -220,7 +226,7 @@ def detect_board(
         ``found=False`` and a ``reason``, never an exception.
     """
     paths = list_images(images)
-    resolved = resolve_board(paths, board, workers=workers)
+    resolved = resolve_board(paths, board, workers=workers, image_limits=image_limits)
     cache = _Cache(Path(cache_dir)) if cache_dir is not None else None
     keys = [_cache_key(p, resolved) for p in paths]
     results: list[Detection | None] = [
@@ -229,11 +235,11 @@ def detect_board(
     ]
     todo = [i for i, r in enumerate(results) if r is None]
     logger.debug("detect_board: %d images, %d cached", len(paths), len(paths) - len(todo))
-    fresh = _map(lambda i: _detect_one(paths[i], resolved), todo, workers)
+    fresh = _map(lambda i: _detect_one(paths[i], resolved, image_limits), todo, workers)
     for i, det in zip(todo, fresh, strict=True):
         results[i] = det
         key = keys[i]
-        if cache is not None and key is not None:
+        if cache is not None and key is not None and not det.reason.startswith(TOO_LARGE):
             cache.put(key, det)
     if cache is not None and todo:
         cache.save()
@@ -245,13 +251,14 @@ def resolve_board(
     board: Board | str,
     *,
     workers: int | None = None,
+    image_limits: ImageLimits | None = None,
 ) -> Board:
     """The board itself, or for ``chessboard:auto:SQUARE_M`` the chessboard whose inner corner
     counts :func:`find_chessboard_size` finds in the images."""
     board = parse_board(board)
     if not isinstance(board, AutoChessboard):
         return board
-    cols, rows = find_chessboard_size(images, workers=workers)
+    cols, rows = find_chessboard_size(images, workers=workers, image_limits=image_limits)
     return board.resolve(cols, rows)
 
 
@@ -260,6 +267,7 @@ def find_chessboard_size(
     *,
     max_images: int = 8,
     workers: int | None = None,
+    image_limits: ImageLimits | None = None,
 ) -> tuple[int, int]:
     """Inner corner counts ``(cols, rows)``, ``cols <= rows``, of the chessboard in the images.
 
@@ -280,7 +288,8 @@ def find_chessboard_size(
     paths = list_images(images)
     step = max(1, len(paths) / max_images)
     sample = [paths[int(k * step)] for k in range(min(max_images, len(paths)))]
-    votes = Counter(s for s in _map(_size_from_image, sample, workers) if s is not None)
+    sizes = _map(lambda p: _size_from_image(p, image_limits), sample, workers)
+    votes = Counter(s for s in sizes if s is not None)
     if not votes:
         raise InputError(
             f"could not find the chessboard's corner counts in {len(sample)} of the images "
@@ -295,22 +304,8 @@ def find_chessboard_size(
 # one image
 
 
-def _read_gray(path: Path) -> tuple[NDArray[np.uint8] | None, str]:
-    cv2 = require_opencv()
-    try:
-        data = np.fromfile(path, dtype=np.uint8)
-    except FileNotFoundError:
-        return None, "unreadable image: file not found"
-    except OSError as exc:
-        return None, f"unreadable image: {exc.strerror or exc}"
-    image = cv2.imdecode(data, cv2.IMREAD_GRAYSCALE) if data.size else None
-    if image is None:
-        return None, "unreadable image: not a decodable image file"
-    return image, ""
-
-
-def _detect_one(path: Path, board: Board) -> Detection:
-    gray, reason = _read_gray(path)
+def _detect_one(path: Path, board: Board, limits: ImageLimits | None) -> Detection:
+    gray, reason = read_gray(path, limits)
     if gray is None:
         return Detection(str(path), board.spec, False, reason=reason)
     size = (int(gray.shape[1]), int(gray.shape[0]))
@@ -477,9 +472,9 @@ def _quality(gray: NDArray[np.uint8], points: Array) -> tuple[float, float]:
 # chessboard:auto
 
 
-def _size_from_image(path: Path) -> tuple[int, int] | None:
+def _size_from_image(path: Path, limits: ImageLimits | None) -> tuple[int, int] | None:
     cv2 = require_opencv()
-    gray, _ = _read_gray(path)
+    gray, _ = read_gray(path, limits)
     if gray is None:
         return None
     scale = min(1.0, AUTO_SIZE_WIDTH / max(gray.shape))

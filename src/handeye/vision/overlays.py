@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from handeye.vision.boards import require_opencv
+from handeye.vision.imagefile import read_gray
 from handeye.vision.pipeline import ImageCalibration
 
 __all__ = ["THUMBNAIL_SIDE", "report_images"]
@@ -27,14 +28,9 @@ THUMBNAIL_SIDE = 320
 
 
 def _read(path: str) -> NDArray[np.uint8] | None:
-    """The image as 8-bit grey, or None when it cannot be read."""
-    cv2 = require_opencv()
-    try:
-        data = np.fromfile(path, dtype=np.uint8)
-    except OSError:
-        return None
-    image = cv2.imdecode(data, cv2.IMREAD_GRAYSCALE) if data.size else None
-    return None if image is None else np.asarray(image, dtype=np.uint8)
+    """The image as 8-bit grey (within the default caps of
+    :mod:`handeye.vision.imagefile`), or None when it cannot be read."""
+    return read_gray(path)[0]
 
 
 def _png_base64(image: NDArray[np.uint8]) -> str:

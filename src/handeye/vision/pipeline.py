@@ -78,6 +78,7 @@ from handeye.result import Calibration, Frames
 from handeye.validation import check_transforms
 from handeye.vision.boards import AutoChessboard, Board, parse_board
 from handeye.vision.detection import Detection, detect_board, list_images, resolve_board
+from handeye.vision.imagefile import ImageLimits
 from handeye.vision.intrinsics import Intrinsics, calibrate_intrinsics, read_intrinsics
 from handeye.vision.pnp import PoseCandidate, pose_candidates, refine_pose, reorder_corners
 from handeye.vision.result import (
@@ -121,16 +122,21 @@ def iter_detections(
     workers: int | None = None,
     cache_dir: str | os.PathLike[str] | None = None,
     chunk: int | None = None,
+    image_limits: ImageLimits | None = None,
 ) -> Iterator[Detection]:
     """:func:`~handeye.vision.detect_board`, one image after the other in order, detected in
     chunks of ``chunk`` images (default: twice the workers) so that a caller can show progress.
     ``chessboard:auto`` is resolved once, from all the images, first."""
     paths = list_images(images)
-    resolved = resolve_board(paths, board, workers=workers)
+    resolved = resolve_board(paths, board, workers=workers, image_limits=image_limits)
     size = chunk or 2 * (workers or _cpu_count())
     for start in range(0, len(paths), size):
         yield from detect_board(
-            paths[start : start + size], resolved, workers=workers, cache_dir=cache_dir
+            paths[start : start + size],
+            resolved,
+            workers=workers,
+            cache_dir=cache_dir,
+            image_limits=image_limits,
         )
 
 
@@ -153,12 +159,12 @@ def _robot_poses(T_base_gripper: npt.ArrayLike, method: str) -> Array:
 def _detections(
     images: ImagesLike,
     board: Board | str,
-    workers: int | None,
-    cache_dir: str | os.PathLike[str] | None,
+    run: tuple[int | None, str | os.PathLike[str] | None, ImageLimits | None],
     n_poses: int,
 ) -> tuple[list[Detection], Board, str]:
     """Step 1: the detections (one per robot pose: unequal counts are an error named before any
-    detection), the resolved board, and a description of where the images are."""
+    detection; ``run`` is the workers, the cache folder and the image caps), the resolved board,
+    and a description of where the images are."""
     if not isinstance(images, (str, os.PathLike)) and any(isinstance(d, Detection) for d in images):
         dets = list(images)
         if not all(isinstance(d, Detection) for d in dets):
@@ -180,7 +186,10 @@ def _detections(
                 f"{len(paths)} images but {n_poses} robot poses; image k pairs with robot "
                 "pose k (images in natural order of their names), so the counts must be equal"
             )
-        detections = detect_board(paths, board, workers=workers, cache_dir=cache_dir)
+        workers, cache_dir, limits = run
+        detections = detect_board(
+            paths, board, workers=workers, cache_dir=cache_dir, image_limits=limits
+        )
         resolved = parse_board(detections[0].board) if detections else parse_board(board)
     if len(detections) != n_poses:
         raise InputError(
@@ -272,6 +281,7 @@ def calibrate_from_images(
     cache_dir: str | os.PathLike[str] | None = None,
     workers: int | None = None,
     frames: Frames | None = None,
+    image_limits: ImageLimits | None = None,
     **calibrate_options: Any,
 ) -> ImageCalibration:
     """Calibrate X and Y from robot poses and images of a calibration board.
@@ -310,6 +320,9 @@ def calibrate_from_images(
         Detection threads (default one per CPU).
     frames:
         Frame names of the result.
+    image_limits:
+        The pixel and byte caps of an image (:class:`~handeye.vision.imagefile.ImageLimits`,
+        None for the defaults); an image over a cap is not used, "too large".
     calibrate_options:
         The options of :func:`handeye.calibrate` for the pose-based start: ``noise``,
         ``strict``, ``fix_conventions`` (robot-side fixes are then used throughout), ``seed``
@@ -327,7 +340,9 @@ def calibrate_from_images(
     """
     G_all = _robot_poses(T_base_gripper, method)
     loss = check_loss(loss)
-    detections, board, where = _detections(images, board, workers, cache_dir, len(G_all))
+    detections, board, where = _detections(
+        images, board, (workers, cache_dir, image_limits), len(G_all)
+    )
     n = len(detections)
     camera, source, reasons, used = _usable(detections, board, intrinsics, where)
     candidates = pose_candidates([detections[i] for i in used], board, camera)
