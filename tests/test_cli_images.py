@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import base64
 import json
+import re
 import shutil
 from pathlib import Path
 
@@ -32,10 +33,15 @@ def images_args(rs, tmp_path: Path, *extra, robot=None, images=None, board=None)
     ]
 
 
+STAGE_LINE = re.compile(r"^handeye: (detection|intrinsics|selection|start|refinement): ")
+
+
 def assert_one_line_error(code: int, err: str, pattern: str) -> None:
+    """One error line, no traceback (the plain stage lines before it, of a stderr that is not a
+    terminal, aside)."""
     assert code == 2
     assert "Traceback" not in err
-    lines = err.strip().splitlines()
+    lines = [line for line in err.strip().splitlines() if not STAGE_LINE.match(line)]
     assert len(lines) == 1 and lines[0].startswith("handeye: error: "), err
     assert pattern in lines[0], lines[0]
 

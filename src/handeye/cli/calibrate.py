@@ -12,7 +12,9 @@ from numpy.typing import NDArray
 from handeye.cli.common import (
     EXPORTS,
     Inputs,
+    StageLines,
     add_input_arguments,
+    add_quiet_argument,
     check_output_name,
     check_outputs,
     frames_from,
@@ -183,6 +185,7 @@ def add_image_arguments(p: argparse.ArgumentParser) -> None:
     )
     images.add_argument("--no-cache", action="store_true", help="detect without the cache")
     add_image_limit_arguments(images)
+    add_quiet_argument(images)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -279,23 +282,28 @@ def run_images(args: argparse.Namespace, exports: Any, noise: Any, frames: Any) 
         raise InputError("give camera poses (--camera or --bag) or --images, not both")
     G, robot_source = read_robot(args)
     detections, board = detect_with_progress(args, expected=len(G), robot_source=robot_source)
-    calibration = calibrate_from_images(
-        G,
-        detections,
-        board,
-        intrinsics=args.intrinsics,
-        setup=args.setup,
-        refine_intrinsics=args.refine_intrinsics,
-        robot_noise=args.robot_noise,
-        loss=args.loss,
-        method=args.method,
-        frames=frames,
-        noise=noise,
-        strict=args.strict,
-        fix_conventions=args.fix_conventions,
-        seed=args.seed,
-        pairing=args.pairing,
-    )
+    stages = StageLines(args.quiet)
+    try:
+        calibration = calibrate_from_images(
+            G,
+            detections,
+            board,
+            intrinsics=args.intrinsics,
+            setup=args.setup,
+            refine_intrinsics=args.refine_intrinsics,
+            robot_noise=args.robot_noise,
+            loss=args.loss,
+            method=args.method,
+            frames=frames,
+            noise=noise,
+            strict=args.strict,
+            fix_conventions=args.fix_conventions,
+            seed=args.seed,
+            pairing=args.pairing,
+            progress=stages,
+        )
+    finally:
+        stages.close()
     result = calibration.to_dict()
     result["inputs"] = {
         "robot": robot_source,

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import time
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,7 +23,9 @@ from handeye.result import Frames
 __all__ = [
     "EXPORTS",
     "Inputs",
+    "StageLines",
     "add_input_arguments",
+    "add_quiet_argument",
     "check_output_name",
     "check_outputs",
     "frames_from",
@@ -378,16 +381,56 @@ def _export_text(kind: str, which: str | None, result: dict[str, Any]) -> str:
     return io.easy_handeye_yaml(result)
 
 
-def progress(items: Iterable[T], total: int, label: str) -> Iterator[T]:
-    """Yield ``items``, drawing ``label: k/total`` on stderr when it is a terminal (quiet
-    otherwise: logs and pipes get no control characters)."""
-    live = sys.stderr.isatty()
+def add_quiet_argument(parser: Any) -> None:
+    """``--quiet``: no progress or stage lines on stderr (errors and warnings still)."""
+    parser.add_argument("--quiet", action="store_true", help="no progress or stage lines on stderr")
+
+
+def progress(items: Iterable[T], total: int, label: str, *, quiet: bool = False) -> Iterator[T]:
+    """Yield ``items``, drawing ``label: [###...] k/total`` on stderr when it is a terminal; when
+    it is not (a log, a pipe), one plain line ``handeye: label: total images`` first, with no
+    control characters; nothing with ``quiet``."""
+    live = sys.stderr.isatty() and not quiet
+    if not quiet and not live:
+        _line(f"handeye: {label}: {total} images\n")
     for k, item in enumerate(items, 1):
         if live:
             width = 30
             done = int(width * k / max(total, 1))
-            sys.stderr.write(f"\r{label}: [{'#' * done}{'.' * (width - done)}] {k}/{total}")
-            sys.stderr.flush()
+            _line(f"\r{label}: [{'#' * done}{'.' * (width - done)}] {k}/{total}")
         yield item
     if live:
-        sys.stderr.write("\n")
+        _line("\n")
+
+
+class StageLines:
+    """The ``progress(stage, detail)`` callback of the library's long functions
+    (:data:`handeye.vision.pipeline.STAGES`), printed on stderr: on a terminal one line per stage,
+    ended with its time when the next one starts (:meth:`close` ends the last); otherwise one
+    plain line per stage as it starts, ``handeye: stage: detail``; nothing with ``quiet``."""
+
+    def __init__(self, quiet: bool = False) -> None:
+        self.quiet = quiet
+        self.live = sys.stderr.isatty()
+        self.started: float | None = None
+
+    def __call__(self, stage: str, detail: str) -> None:
+        if self.quiet:
+            return
+        self.close()
+        if self.live:
+            _line(f"{stage}: {detail} ...")
+            self.started = time.perf_counter()
+        else:
+            _line(f"handeye: {stage}: {detail}\n")
+
+    def close(self) -> None:
+        """End the stage line drawn last (on a terminal) with its time."""
+        if self.started is not None:
+            _line(f" {time.perf_counter() - self.started:.1f} s\n")
+            self.started = None
+
+
+def _line(text: str) -> None:
+    sys.stderr.write(text)
+    sys.stderr.flush()

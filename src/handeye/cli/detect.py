@@ -14,7 +14,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from handeye.cli.common import check_outputs, positive_int, progress
+from handeye.cli.common import (
+    StageLines,
+    add_quiet_argument,
+    check_outputs,
+    positive_int,
+    progress,
+)
 from handeye.errors import InputError
 from handeye.io.formats import FORMATS
 
@@ -94,6 +100,7 @@ def add_parser(commands: Any) -> None:
     )
     run_options.add_argument("--no-cache", action="store_true", help="detect without the cache")
     add_image_limit_arguments(run_options)
+    add_quiet_argument(run_options)
     p.add_argument("--json", action="store_true", help="print the per-image report as JSON")
     p.set_defaults(run=run)
 
@@ -155,7 +162,7 @@ def detect_with_progress(
     found = iter_detections(
         paths, args.board, workers=args.workers, cache_dir=cache, image_limits=limits
     )
-    detections = list(progress(found, len(paths), "detecting"))
+    detections = list(progress(found, len(paths), "detection", quiet=args.quiet))
     return detections, parse_board(detections[0].board)
 
 
@@ -173,14 +180,19 @@ def run(args: argparse.Namespace) -> int:
     detections, board = detect_with_progress(
         args, expected=None if G is None else len(G), robot_source=source
     )
-    poses = board_poses(
-        detections,
-        board,
-        intrinsics=args.intrinsics,
-        T_base_gripper=G,
-        setup=args.setup,
-        where=args.images,
-    )
+    stages = StageLines(args.quiet)
+    try:
+        poses = board_poses(
+            detections,
+            board,
+            intrinsics=args.intrinsics,
+            T_base_gripper=G,
+            setup=args.setup,
+            where=args.images,
+            progress=stages,
+        )
+    finally:
+        stages.close()
     written = _write(args, poses)
     _print_report(args, poses.rows, board.spec, poses.intrinsics, written)
     if not len(poses.T_cam_target):

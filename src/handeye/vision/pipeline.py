@@ -52,7 +52,7 @@ import logging
 import math
 import os
 from collections import Counter
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import replace
 from typing import Any, NamedTuple, cast
 
@@ -92,8 +92,10 @@ from handeye.vision.result import (
 from handeye.vision.selection import Selection, candidate_distances, choose_candidates
 
 __all__ = [
+    "STAGES",
     "ImageCalibration",
     "ImageRecord",
+    "StageCallback",
     "calibrate_from_images",
     "held_out_rms",
     "iter_detections",
@@ -102,6 +104,10 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 Array = NDArray[np.float64]
+#: ``progress(stage, detail)``: called as each stage of :func:`calibrate_from_images` starts.
+StageCallback = Callable[[str, str], None]
+#: The stages, in order ("detection" only when the function detects the corners itself).
+STAGES = ("detection", "intrinsics", "selection", "start", "refinement")
 ImagesLike = str | os.PathLike[str] | Sequence[str | os.PathLike[str]] | Sequence[Detection]
 
 #: Folds of the cross-validation of ``robot_noise="auto"`` (fewer with fewer than twice as many
@@ -161,6 +167,7 @@ def _detections(
     board: Board | str,
     run: tuple[int | None, str | os.PathLike[str] | None, ImageLimits | None],
     n_poses: int,
+    report: StageCallback,
 ) -> tuple[list[Detection], Board, str]:
     """Step 1: the detections (one per robot pose: unequal counts are an error named before any
     detection; ``run`` is the workers, the cache folder and the image caps), the resolved board,
@@ -187,6 +194,7 @@ def _detections(
                 "pose k (images in natural order of their names), so the counts must be equal"
             )
         workers, cache_dir, limits = run
+        report("detection", f"the board in {len(paths)} images")
         detections = detect_board(
             paths, board, workers=workers, cache_dir=cache_dir, image_limits=limits
         )
@@ -203,6 +211,7 @@ def _usable(
     board: Board,
     intrinsics: Intrinsics | str | os.PathLike[str] | None,
     where: str,
+    report: StageCallback,
 ) -> tuple[Intrinsics, str, dict[int, str], list[int]]:
     """Step 2: the camera (given or calibrated from the images), its source, why each image
     that cannot be used is not (no board, another image size), and the usable images (at least
@@ -211,6 +220,7 @@ def _usable(
     if not found:
         raise InputError(_not_found_message(board, detections, where))
     reasons: dict[int, str] = {i: d.reason for i, d in enumerate(detections) if not d.found}
+    report("intrinsics", "given" if intrinsics is not None else f"from {len(found)} images")
     camera, source, other_size = _intrinsics(intrinsics, detections, found, board)
     reasons.update(other_size)
     used = [i for i in found if i not in reasons]
@@ -282,6 +292,7 @@ def calibrate_from_images(
     workers: int | None = None,
     frames: Frames | None = None,
     image_limits: ImageLimits | None = None,
+    progress: StageCallback | None = None,
     **calibrate_options: Any,
 ) -> ImageCalibration:
     """Calibrate X and Y from robot poses and images of a calibration board.
@@ -323,6 +334,9 @@ def calibrate_from_images(
     image_limits:
         The pixel and byte caps of an image (:class:`~handeye.vision.imagefile.ImageLimits`,
         None for the defaults); an image over a cap is not used, "too large".
+    progress:
+        ``progress(stage, detail)`` called as each stage starts (:data:`STAGES`, e.g.
+        ``("intrinsics", "from 28 images")``); the library itself prints nothing.
     calibrate_options:
         The options of :func:`handeye.calibrate` for the pose-based start: ``noise``,
         ``strict``, ``fix_conventions`` (robot-side fixes are then used throughout), ``seed``
@@ -340,11 +354,13 @@ def calibrate_from_images(
     """
     G_all = _robot_poses(T_base_gripper, method)
     loss = check_loss(loss)
+    report = progress or _silent
     detections, board, where = _detections(
-        images, board, (workers, cache_dir, image_limits), len(G_all)
+        images, board, (workers, cache_dir, image_limits), len(G_all), report
     )
     n = len(detections)
-    camera, source, reasons, used = _usable(detections, board, intrinsics, where)
+    camera, source, reasons, used = _usable(detections, board, intrinsics, where, report)
+    report("selection", f"the pose candidates of {len(used)} images, by the robot motion")
     candidates = pose_candidates([detections[i] for i in used], board, camera)
     selection = _select(G_all[used], candidates, board, setup, calibrate_options)
     chosen = [c[k] for c, k in zip(candidates, selection.chosen, strict=True)]
@@ -353,10 +369,12 @@ def calibrate_from_images(
     final_used = [i for i in used if i not in reasons]
     ordered, corners, T = _views(detections, board, used, chosen, final_used)
     G = G_all[final_used]
+    report("start", f"the pose-based auto start on {len(final_used)} images")
     start = _start(G, T, setup, frames, selection, calibrate_options)
     selection = _consistency(selection, start, G_all[used], candidates, board, setup)
     # the pose-level covariance is not the result's when the corners refine it
     warnings = [w for w in start.warnings if not (method == "auto" and FEW_POSES_WARNING in w)]
+    report("refinement", _refinement_detail(method, robot_noise, len(final_used)))
     robot_noise, refine_intrinsics, selection_table = _refinement_model(
         method, robot_noise, refine_intrinsics, source, (G, corners, camera, start, setup, loss)
     )
@@ -409,6 +427,17 @@ def calibrate_from_images(
         corner_fit=corner_fit(fit, loss, (G, corners, setup)),
         fit=fit,
     )
+
+
+def _silent(stage: str, detail: str) -> None:
+    """The progress callback that reports nothing."""
+
+
+def _refinement_detail(method: str, robot_noise: tuple[float, float] | str, n: int) -> str:
+    if method != "auto":
+        return f"none: the closed form {method} on {n} images"
+    choice = ", the robot model chosen on held-out images" if robot_noise == "auto" else ""
+    return f"on the corners of {n} images through the robot chain{choice}"
 
 
 class _Solved(NamedTuple):

@@ -23,7 +23,7 @@ from handeye.errors import InputError
 from handeye.vision.boards import Board
 from handeye.vision.detection import Detection
 from handeye.vision.intrinsics import Intrinsics, calibrate_intrinsics, read_intrinsics
-from handeye.vision.pipeline import calibrate_from_images
+from handeye.vision.pipeline import StageCallback, calibrate_from_images
 from handeye.vision.pnp import camera_poses
 
 __all__ = ["BoardPoses", "board_poses"]
@@ -65,6 +65,7 @@ def board_poses(
     T_base_gripper: Array | None = None,
     setup: str = "eye-in-hand",
     where: str = "the images",
+    progress: StageCallback | None = None,
 ) -> BoardPoses:
     """The board's pose in every image of ``detections`` (see the module docstring).
 
@@ -81,6 +82,10 @@ def board_poses(
         ``"eye-in-hand"`` or ``"eye-to-hand"`` (with robot poses).
     where:
         Where the images are, for the messages.
+    progress:
+        ``progress(stage, detail)`` called as each stage starts, as in
+        :func:`~handeye.vision.pipeline.calibrate_from_images` (without robot poses: only
+        ``"intrinsics"``); the library itself prints nothing.
 
     Raises
     ------
@@ -89,7 +94,7 @@ def board_poses(
         :func:`~handeye.vision.pipeline.calibrate_from_images` raises.
     """
     if T_base_gripper is not None:
-        return _robot_consistent(detections, board, intrinsics, T_base_gripper, setup)
+        return _robot_consistent(detections, board, intrinsics, T_base_gripper, setup, progress)
     found = [d for d in detections if d.found]
     if not found:
         reasons = sorted({d.reason for d in detections})
@@ -97,6 +102,8 @@ def board_poses(
             f"board {board.spec} not found in any of the {len(detections)} images in "
             f"{where} ({'; '.join(reasons)})"
         )
+    if progress is not None:
+        progress("intrinsics", "given" if intrinsics is not None else f"from {len(found)} images")
     if intrinsics is None:
         camera = calibrate_intrinsics(found, board)
     elif isinstance(intrinsics, Intrinsics):
@@ -132,10 +139,11 @@ def _robot_consistent(
     intrinsics: Intrinsics | str | os.PathLike[str] | None,
     T_base_gripper: Array,
     setup: str,
+    progress: StageCallback | None,
 ) -> BoardPoses:
     """:func:`board_poses` with robot poses: the images of an image calibration."""
     calibration = calibrate_from_images(
-        T_base_gripper, detections, board, intrinsics=intrinsics, setup=setup
+        T_base_gripper, detections, board, intrinsics=intrinsics, setup=setup, progress=progress
     )
     camera = calibration.initial_intrinsics  # the camera the poses were solved with
     assert camera is not None
