@@ -80,6 +80,7 @@ from handeye.vision.boards import AutoChessboard, Board, parse_board
 from handeye.vision.detection import Detection, detect_board, list_images, resolve_board
 from handeye.vision.imagefile import ImageLimits
 from handeye.vision.intrinsics import Intrinsics, calibrate_intrinsics, read_intrinsics
+from handeye.vision.plausibility import check_board_spec, spec_hint, visible_chessboard
 from handeye.vision.pnp import PoseCandidate, pose_candidates, refine_pose, reorder_corners
 from handeye.vision.result import (
     CameraRecord,
@@ -222,6 +223,9 @@ def _usable(
     reasons: dict[int, str] = {i: d.reason for i, d in enumerate(detections) if not d.found}
     report("intrinsics", "given" if intrinsics is not None else f"from {len(found)} images")
     camera, source, other_size = _intrinsics(intrinsics, detections, found, board)
+    check_board_spec(
+        [detections[i] for i in found], board, camera if source == "calibrated" else None
+    )
     reasons.update(other_size)
     used = [i for i in found if i not in reasons]
     if len(used) < 3:
@@ -271,9 +275,10 @@ def _intrinsics(
 def _not_found_message(board: Board, detections: list[Detection], where: str) -> str:
     reasons = Counter(d.reason for d in detections)
     summary = ", ".join(f"{n} {r}" for r, n in reasons.most_common())
+    visible = visible_chessboard([d.path for d in detections], board)
     return (
         f"board {board.spec} not found in any of the {len(detections)} images ({where}) "
-        f"({summary}); check the board SPEC (inner corners for a chessboard)"
+        f"({summary}); {spec_hint(board, visible)}"
     )
 
 

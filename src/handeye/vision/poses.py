@@ -24,6 +24,7 @@ from handeye.vision.boards import Board
 from handeye.vision.detection import Detection
 from handeye.vision.intrinsics import Intrinsics, calibrate_intrinsics, read_intrinsics
 from handeye.vision.pipeline import StageCallback, calibrate_from_images
+from handeye.vision.plausibility import check_board_spec, spec_hint, visible_chessboard
 from handeye.vision.pnp import camera_poses
 
 __all__ = ["BoardPoses", "board_poses"]
@@ -98,9 +99,10 @@ def board_poses(
     found = [d for d in detections if d.found]
     if not found:
         reasons = sorted({d.reason for d in detections})
+        visible = visible_chessboard([d.path for d in detections], board)
         raise InputError(
             f"board {board.spec} not found in any of the {len(detections)} images in "
-            f"{where} ({'; '.join(reasons)})"
+            f"{where} ({'; '.join(reasons)}); {spec_hint(board, visible)}"
         )
     if progress is not None:
         progress("intrinsics", "given" if intrinsics is not None else f"from {len(found)} images")
@@ -110,6 +112,7 @@ def board_poses(
         camera = intrinsics
     else:
         camera = read_intrinsics(intrinsics)
+    check_board_spec(found, board, camera if intrinsics is None else None)
     rows, poses = [], []
     for det in detections:
         row: dict[str, Any] = {"name": det.name, "pose": False, "corners": len(det.ids)}

@@ -45,6 +45,7 @@ equally well. The image cannot always tell them apart; the robot can. With the c
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -53,7 +54,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from handeye.calibration import estimate_Y
-from handeye.diagnostics.doctor import Diagnosis, apply_fixes, diagnose
+from handeye.diagnostics.doctor import SCALE_TOLERANCE, Diagnosis, apply_fixes, diagnose
 from handeye.diagnostics.quality import predicted_camera_poses
 from handeye.errors import ConventionError, InputError
 from handeye.estimation.robust import ransac
@@ -62,6 +63,7 @@ from handeye.motions import PoseMotions, camera_chain
 from handeye.solvers.daniilidis import solve_motions
 from handeye.validation import check_transforms
 from handeye.vision.boards import Board, parse_board
+from handeye.vision.plausibility import board_size_message, units_message
 from handeye.vision.pnp import PoseCandidate
 
 __all__ = [
@@ -315,7 +317,8 @@ def choose_candidates(
     labels = _normalise_gauge(T, rotation, eligible, labels, board)
     rows = np.arange(n)
     diagnosis = diagnose(G, T[rows, labels], setup=setup)
-    G, notes = _robot_fixed(G, T[rows, labels], diagnosis, fix_conventions)
+    G, notes = _robot_fixed(G, T[rows, labels], diagnosis, fix_conventions, board)
+    notes += _board_size_note(diagnosis, board)
     X, Y = closed_form_start(G, T[rows, labels], setup=setup, seed=seed)
     for _ in range(2):  # choose by the chain's prediction; recompute while anything changed
         nearest, _ = _nearest(T, eligible, predicted_camera_poses(G, X, Y, setup), board)
@@ -341,27 +344,47 @@ def choose_candidates(
 
 
 def _robot_fixed(
-    G: Array, T: Array, diagnosis: Diagnosis, fix_conventions: bool
+    G: Array, T: Array, diagnosis: Diagnosis, fix_conventions: bool, board: Board
 ) -> tuple[Array, list[str]]:
     """The robot poses with the doctor's fixes (step 4), and a note per fix; a finding without
-    ``fix_conventions``, or a fix that would change the camera poses ``T``, is an error."""
+    ``fix_conventions``, or a fix that would change the camera poses ``T``, is an error. A
+    ``units-mismatch`` that no unit factor of the robot explains is the board's size
+    (:func:`~handeye.vision.plausibility.units_message`): an error naming the SPEC that fits,
+    with or without ``fix_conventions``, which cannot fix it."""
     if not diagnosis.findings:
         return G, []
+    board_size = [units_message(f, board) for f in diagnosis.findings if f.code == "units-mismatch"]
+    if board_size and board_size[0] is not None:
+        raise InputError(f"[units-mismatch] {board_size[0]}")
+    fixed_G, fixed_T, notes = apply_fixes(G, T, diagnosis)
+    if not np.array_equal(fixed_T, T):  # no option fixes this: never advise one
+        raise InputError(
+            "the poses break a convention: "
+            + "; ".join(f"[{f.code}] {f.message}" for f in diagnosis.findings)
+            + ". The doctor's fix would change the camera poses, which come from the images and "
+            "the board: check the setup (eye-in-hand or eye-to-hand), the board SPEC and the "
+            "units of the robot poses"
+        )
     if not fix_conventions:
         raise ConventionError(
             "the poses break a convention: "
             + "; ".join(f"[{f.code}] {f.message} (fix: {f.fix})" for f in diagnosis.findings)
-            + ". Pass fix_conventions=True (--fix-conventions) to apply the fixes.",
+            + ". Give --fix-conventions (fix_conventions=True) to apply the fixes.",
             diagnosis.findings,
         )
-    fixed_G, fixed_T, notes = apply_fixes(G, T, diagnosis)
-    if not np.array_equal(fixed_T, T):
-        raise InputError(
-            f"the convention doctor's fix ({', '.join(diagnosis.codes())}) would change the "
-            "camera poses, which come from the images and the board: check the setup (eye-in-hand "
-            "or eye-to-hand) and the units of the robot poses"
-        )
     return fixed_G, notes
+
+
+def _board_size_note(diagnosis: Diagnosis, board: Board) -> list[str]:
+    """A note naming the board size that fits when the robot/camera translation scale is beyond
+    the doctor's ``SCALE_TOLERANCE`` but no finding (too small for a unit factor): in images the
+    camera translations come from the board's size."""
+    scale = float(diagnosis.figures.get("translation_scale", math.nan))
+    if diagnosis.findings or not (math.isfinite(scale) and scale > 0):
+        return []
+    if max(scale, 1.0 / scale) <= SCALE_TOLERANCE:
+        return []
+    return [board_size_message(scale, board)]
 
 
 def closed_form_start(G: Array, T: Array, *, setup: str, seed: int) -> tuple[Array, Array]:
