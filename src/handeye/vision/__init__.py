@@ -5,6 +5,7 @@ in parallel, cached), ``imagefile`` (image files read within pixel and byte caps
 (the two poses of a planar target), ``intrinsics`` (camera models,
 their files, calibration), ``pnp`` (``T_cam_target`` per image, with every candidate a planar
 target allows), ``selection`` (each image's candidate chosen by consistency with the robot),
+``plausibility`` (a wrong board SPEC named where it first shows),
 ``pipeline`` (images and robot poses to X and Y, refined on the corners:
 :func:`calibrate_from_images`), ``poses`` (the board pose of every image, with a report row:
 ``handeye detect``) and ``overlays`` (the report's thumbnails).

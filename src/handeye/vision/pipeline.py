@@ -6,7 +6,8 @@ r"""Hand-eye calibration from images of a calibration board: the whole pipeline.
    (:func:`handeye.vision.detect_board`). Image k pairs with robot pose k (images in natural
    order of their names); an image without a usable board is reported and its robot pose dropped.
 2. **Intrinsics**: given, or calibrated from the same images
-   (:func:`handeye.vision.calibrate_intrinsics`).
+   (:func:`handeye.vision.calibrate_intrinsics`); then the board SPEC checked against the
+   images and the intrinsics (:func:`handeye.vision.plausibility.check_board_spec`).
 3. **Pose candidates** per image: both IPPE solutions and, for a symmetric chessboard, every
    corner ordering (:func:`handeye.vision.pose_candidates`).
 4. **The candidate consistent with the robot motion** per image
@@ -23,7 +24,8 @@ r"""Hand-eye calibration from images of a calibration board: the whole pipeline.
    corners, the smallest corner error reachable through the measured chain.
 8. **Records**: what became of every image (:class:`ImageRecord`).
 
-The robot poses are validated once, at the door; every step takes the validated arrays.
+The robot poses are validated once, at the door; every step takes the validated arrays. Each
+step reports its start through ``progress(stage, detail)`` (:data:`STAGES`); nothing is printed.
 
 The figure of merit is the corner RMS through the robot chain (``reprojection_px``): the corners
 projected with ``T_cam_target`` predicted from the MEASURED robot poses, X, Y and the intrinsics
