@@ -141,3 +141,15 @@ def test_kuka_correct_spec_raises_no_alarm(kuka_calibration, kuka_dir: Path) -> 
     paths = [str(p) for p in list_images(kuka_dir)]
     assert visible_chessboard(paths, parse_board(KUKA_SPEC)) is None
     assert not any("board's size" in w for w in kuka_calibration.warnings)
+
+
+def test_square_half_again_too_large_is_a_warning_naming_the_board(rendered_set) -> None:
+    """A scale of 1.5: beyond the doctor's tolerance, no unit factor: exit 0 with a warning that
+    names the board that fits, instead of the doctor's "more than a board size explains"."""
+    from handeye.io import read_poses
+
+    robot = read_poses(rendered_set.robot_path).poses
+    result = calibrate_from_images(robot, rendered_set.folder, "chessboard:8x5:0.03")
+    named = [w for w in result.warnings if "come from the board's size" in w]
+    assert len(named) == 1 and "the board is chessboard:8x5:0.02," in named[0], result.warnings
+    assert not any("more than a board size given wrong explains" in w for w in result.warnings)

@@ -47,7 +47,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -77,6 +77,8 @@ __all__ = [
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
+#: How the convention doctor's warning on the robot/camera translation scale begins.
+SCALE_WARNING_START = "the robot's translations are "
 #: A candidate is eligible when its RMS is at most this factor times the image's best ...
 ELIGIBLE_FACTOR = 2.0
 #: ... plus this many pixels.
@@ -318,7 +320,8 @@ def choose_candidates(
     rows = np.arange(n)
     diagnosis = diagnose(G, T[rows, labels], setup=setup)
     G, notes = _robot_fixed(G, T[rows, labels], diagnosis, fix_conventions, board)
-    notes += _board_size_note(diagnosis, board)
+    diagnosis, board_size = _board_size_note(diagnosis, board)
+    notes += board_size
     X, Y = closed_form_start(G, T[rows, labels], setup=setup, seed=seed)
     for _ in range(2):  # choose by the chain's prediction; recompute while anything changed
         nearest, _ = _nearest(T, eligible, predicted_camera_poses(G, X, Y, setup), board)
@@ -375,16 +378,18 @@ def _robot_fixed(
     return fixed_G, notes
 
 
-def _board_size_note(diagnosis: Diagnosis, board: Board) -> list[str]:
+def _board_size_note(diagnosis: Diagnosis, board: Board) -> tuple[Diagnosis, list[str]]:
     """A note naming the board size that fits when the robot/camera translation scale is beyond
     the doctor's ``SCALE_TOLERANCE`` but no finding (too small for a unit factor): in images the
-    camera translations come from the board's size."""
+    camera translations come from the board's size. The note replaces the doctor's warning on
+    that scale (which says no board size explains it)."""
     scale = float(diagnosis.figures.get("translation_scale", math.nan))
     if diagnosis.findings or not (math.isfinite(scale) and scale > 0):
-        return []
+        return diagnosis, []
     if max(scale, 1.0 / scale) <= SCALE_TOLERANCE:
-        return []
-    return [board_size_message(scale, board)]
+        return diagnosis, []
+    others = [w for w in diagnosis.warnings if not w.startswith(SCALE_WARNING_START)]
+    return replace(diagnosis, warnings=others), [board_size_message(scale, board)]
 
 
 def closed_form_start(G: Array, T: Array, *, setup: str, seed: int) -> tuple[Array, Array]:
