@@ -13,7 +13,9 @@ from handeye.calibration import failed_fit_message
 from handeye.cli.common import (
     EXPORTS,
     Inputs,
+    StageLines,
     add_input_arguments,
+    add_quiet_argument,
     check_output_name,
     check_outputs,
     frames_from,
@@ -24,7 +26,12 @@ from handeye.cli.common import (
     read_inputs,
     write_outputs,
 )
-from handeye.cli.detect import default_cache_dir, detect_with_progress, read_robot
+from handeye.cli.detect import (
+    add_image_limit_arguments,
+    default_cache_dir,
+    detect_with_progress,
+    read_robot,
+)
 from handeye.diagnostics.doctor import convention_error
 from handeye.errors import CalibrationFailedError, ConventionError, InputError
 from handeye.estimation.model import LOSSES
@@ -187,6 +194,8 @@ def add_image_arguments(p: argparse.ArgumentParser) -> None:
         help=f"detection cache (default {default_cache_dir()})",
     )
     images.add_argument("--no-cache", action="store_true", help="detect without the cache")
+    add_image_limit_arguments(images)
+    add_quiet_argument(images)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -293,23 +302,30 @@ def run_images(args: argparse.Namespace, exports: Any, noise: Any, frames: Any) 
         raise InputError("give camera poses (--camera or --bag) or --images, not both")
     G, robot_source = read_robot(args)
     detections, board = detect_with_progress(args, expected=len(G), robot_source=robot_source)
-    calibration = calibrate_from_images(
-        G,
-        detections,
-        board,
-        intrinsics=args.intrinsics,
-        setup=args.setup,
-        refine_intrinsics=args.refine_intrinsics,
-        robot_noise=args.robot_noise,
-        loss=args.loss,
-        method=args.method,
-        frames=frames,
-        noise=noise,
-        strict=args.strict,
-        fix_conventions=args.fix_conventions,
-        seed=args.seed,
-        pairing=args.pairing,
-    )
+    stages = StageLines(args.quiet)
+    try:
+        calibration = calibrate_from_images(
+            G,
+            detections,
+            board,
+            intrinsics=args.intrinsics,
+            setup=args.setup,
+            refine_intrinsics=args.refine_intrinsics,
+            robot_noise=args.robot_noise,
+            loss=args.loss,
+            method=args.method,
+            frames=frames,
+            noise=noise,
+            strict=args.strict,
+            fix_conventions=args.fix_conventions,
+            seed=args.seed,
+            pairing=args.pairing,
+            progress=stages,
+        )
+    except ConventionError as exc:  # the same findings, in the command line's words
+        raise convention_error(exc.findings, cli=True) from None
+    finally:
+        stages.close()
     result = calibration.to_dict()
     result["inputs"] = {
         "robot": robot_source,

@@ -6,7 +6,8 @@ r"""Hand-eye calibration from images of a calibration board: the whole pipeline.
    (:func:`handeye.vision.detect_board`). Image k pairs with robot pose k (images in natural
    order of their names); an image without a usable board is reported and its robot pose dropped.
 2. **Intrinsics**: given, or calibrated from the same images
-   (:func:`handeye.vision.calibrate_intrinsics`).
+   (:func:`handeye.vision.calibrate_intrinsics`); then the board SPEC checked against the
+   images and the intrinsics (:func:`handeye.vision.plausibility.check_board_spec`).
 3. **Pose candidates** per image: both IPPE solutions and, for a symmetric chessboard, every
    corner ordering (:func:`handeye.vision.pose_candidates`).
 4. **The candidate consistent with the robot motion** per image
@@ -23,7 +24,8 @@ r"""Hand-eye calibration from images of a calibration board: the whole pipeline.
    corners, the smallest corner error reachable through the measured chain.
 8. **Records**: what became of every image (:class:`ImageRecord`).
 
-The robot poses are validated once, at the door; every step takes the validated arrays.
+The robot poses are validated once, at the door; every step takes the validated arrays. Each
+step reports its start through ``progress(stage, detail)`` (:data:`STAGES`); nothing is printed.
 
 The figure of merit is the corner RMS through the robot chain (``reprojection_px``): the corners
 projected with ``T_cam_target`` predicted from the MEASURED robot poses, X, Y and the intrinsics
@@ -52,7 +54,7 @@ import logging
 import math
 import os
 from collections import Counter
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import replace
 from typing import Any, NamedTuple, cast
 
@@ -78,7 +80,9 @@ from handeye.result import Calibration, Frames
 from handeye.validation import check_transforms
 from handeye.vision.boards import AutoChessboard, Board, parse_board
 from handeye.vision.detection import Detection, detect_board, list_images, resolve_board
+from handeye.vision.imagefile import ImageLimits
 from handeye.vision.intrinsics import Intrinsics, calibrate_intrinsics, read_intrinsics
+from handeye.vision.plausibility import check_board_spec, spec_hint, visible_chessboard
 from handeye.vision.pnp import PoseCandidate, pose_candidates, refine_pose, reorder_corners
 from handeye.vision.result import (
     CameraRecord,
@@ -91,8 +95,10 @@ from handeye.vision.result import (
 from handeye.vision.selection import Selection, candidate_distances, choose_candidates
 
 __all__ = [
+    "STAGES",
     "ImageCalibration",
     "ImageRecord",
+    "StageCallback",
     "calibrate_from_images",
     "held_out_rms",
     "iter_detections",
@@ -101,6 +107,10 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 Array = NDArray[np.float64]
+#: ``progress(stage, detail)``: called as each stage of :func:`calibrate_from_images` starts.
+StageCallback = Callable[[str, str], None]
+#: The stages, in order ("detection" only when the function detects the corners itself).
+STAGES = ("detection", "intrinsics", "selection", "start", "refinement")
 ImagesLike = str | os.PathLike[str] | Sequence[str | os.PathLike[str]] | Sequence[Detection]
 
 #: Folds of the cross-validation of ``robot_noise="auto"`` (fewer with fewer than twice as many
@@ -121,16 +131,21 @@ def iter_detections(
     workers: int | None = None,
     cache_dir: str | os.PathLike[str] | None = None,
     chunk: int | None = None,
+    image_limits: ImageLimits | None = None,
 ) -> Iterator[Detection]:
     """:func:`~handeye.vision.detect_board`, one image after the other in order, detected in
     chunks of ``chunk`` images (default: twice the workers) so that a caller can show progress.
     ``chessboard:auto`` is resolved once, from all the images, first."""
     paths = list_images(images)
-    resolved = resolve_board(paths, board, workers=workers)
+    resolved = resolve_board(paths, board, workers=workers, image_limits=image_limits)
     size = chunk or 2 * (workers or _cpu_count())
     for start in range(0, len(paths), size):
         yield from detect_board(
-            paths[start : start + size], resolved, workers=workers, cache_dir=cache_dir
+            paths[start : start + size],
+            resolved,
+            workers=workers,
+            cache_dir=cache_dir,
+            image_limits=image_limits,
         )
 
 
@@ -153,12 +168,13 @@ def _robot_poses(T_base_gripper: npt.ArrayLike, method: str) -> Array:
 def _detections(
     images: ImagesLike,
     board: Board | str,
-    workers: int | None,
-    cache_dir: str | os.PathLike[str] | None,
+    run: tuple[int | None, str | os.PathLike[str] | None, ImageLimits | None],
     n_poses: int,
+    report: StageCallback,
 ) -> tuple[list[Detection], Board, str]:
     """Step 1: the detections (one per robot pose: unequal counts are an error named before any
-    detection), the resolved board, and a description of where the images are."""
+    detection; ``run`` is the workers, the cache folder and the image caps), the resolved board,
+    and a description of where the images are."""
     if not isinstance(images, (str, os.PathLike)) and any(isinstance(d, Detection) for d in images):
         dets = list(images)
         if not all(isinstance(d, Detection) for d in dets):
@@ -180,7 +196,11 @@ def _detections(
                 f"{len(paths)} images but {n_poses} robot poses; image k pairs with robot "
                 "pose k (images in natural order of their names), so the counts must be equal"
             )
-        detections = detect_board(paths, board, workers=workers, cache_dir=cache_dir)
+        workers, cache_dir, limits = run
+        report("detection", f"the board in {len(paths)} images")
+        detections = detect_board(
+            paths, board, workers=workers, cache_dir=cache_dir, image_limits=limits
+        )
         resolved = parse_board(detections[0].board) if detections else parse_board(board)
     if len(detections) != n_poses:
         raise InputError(
@@ -194,6 +214,7 @@ def _usable(
     board: Board,
     intrinsics: Intrinsics | str | os.PathLike[str] | None,
     where: str,
+    report: StageCallback,
 ) -> tuple[Intrinsics, str, dict[int, str], list[int]]:
     """Step 2: the camera (given or calibrated from the images), its source, why each image
     that cannot be used is not (no board, another image size), and the usable images (at least
@@ -202,7 +223,11 @@ def _usable(
     if not found:
         raise InputError(_not_found_message(board, detections, where))
     reasons: dict[int, str] = {i: d.reason for i, d in enumerate(detections) if not d.found}
+    report("intrinsics", "given" if intrinsics is not None else f"from {len(found)} images")
     camera, source, other_size = _intrinsics(intrinsics, detections, found, board)
+    check_board_spec(
+        [detections[i] for i in found], board, camera if source == "calibrated" else None
+    )
     reasons.update(other_size)
     used = [i for i in found if i not in reasons]
     if len(used) < 3:
@@ -252,9 +277,10 @@ def _intrinsics(
 def _not_found_message(board: Board, detections: list[Detection], where: str) -> str:
     reasons = Counter(d.reason for d in detections)
     summary = ", ".join(f"{n} {r}" for r, n in reasons.most_common())
+    visible = visible_chessboard([d.path for d in detections], board)
     return (
         f"board {board.spec} not found in any of the {len(detections)} images ({where}) "
-        f"({summary}); check the board SPEC (inner corners for a chessboard)"
+        f"({summary}); {spec_hint(board, visible)}"
     )
 
 
@@ -272,6 +298,8 @@ def calibrate_from_images(
     cache_dir: str | os.PathLike[str] | None = None,
     workers: int | None = None,
     frames: Frames | None = None,
+    image_limits: ImageLimits | None = None,
+    progress: StageCallback | None = None,
     **calibrate_options: Any,
 ) -> ImageCalibration:
     """Calibrate X and Y from robot poses and images of a calibration board.
@@ -310,6 +338,12 @@ def calibrate_from_images(
         Detection threads (default one per CPU).
     frames:
         Frame names of the result.
+    image_limits:
+        The pixel and byte caps of an image (:class:`~handeye.vision.imagefile.ImageLimits`,
+        None for the defaults); an image over a cap is not used, "too large".
+    progress:
+        ``progress(stage, detail)`` called as each stage starts (:data:`STAGES`, e.g.
+        ``("intrinsics", "from 28 images")``); the library itself prints nothing.
     calibrate_options:
         The options of :func:`handeye.calibrate` for the pose-based start: ``noise``,
         ``strict``, ``fix_conventions`` (robot-side fixes are then used throughout), ``seed``
@@ -327,9 +361,13 @@ def calibrate_from_images(
     """
     G_all = _robot_poses(T_base_gripper, method)
     loss = check_loss(loss)
-    detections, board, where = _detections(images, board, workers, cache_dir, len(G_all))
+    report = progress or _silent
+    detections, board, where = _detections(
+        images, board, (workers, cache_dir, image_limits), len(G_all), report
+    )
     n = len(detections)
-    camera, source, reasons, used = _usable(detections, board, intrinsics, where)
+    camera, source, reasons, used = _usable(detections, board, intrinsics, where, report)
+    report("selection", f"the pose candidates of {len(used)} images, by the robot motion")
     candidates = pose_candidates([detections[i] for i in used], board, camera)
     selection = _select(G_all[used], candidates, board, setup, calibrate_options)
     chosen = [c[k] for c, k in zip(candidates, selection.chosen, strict=True)]
@@ -338,10 +376,12 @@ def calibrate_from_images(
     final_used = [i for i in used if i not in reasons]
     ordered, corners, T = _views(detections, board, used, chosen, final_used)
     G = G_all[final_used]
+    report("start", f"the pose-based auto start on {len(final_used)} images")
     start = _start(G, T, setup, frames, selection, calibrate_options)
     selection = _consistency(selection, start, G_all[used], candidates, board, setup)
     # the pose-level covariance is not the result's when the corners refine it
     warnings = [w for w in start.warnings if not (method == "auto" and FEW_POSES_WARNING in w)]
+    report("refinement", _refinement_detail(method, robot_noise, len(final_used)))
     robot_noise, refine_intrinsics, selection_table = _refinement_model(
         method, robot_noise, refine_intrinsics, source, (G, corners, camera, start, setup, loss)
     )
@@ -394,6 +434,17 @@ def calibrate_from_images(
         corner_fit=corner_fit(fit, loss, (G, corners, setup)),
         fit=fit,
     )
+
+
+def _silent(stage: str, detail: str) -> None:
+    """The progress callback that reports nothing."""
+
+
+def _refinement_detail(method: str, robot_noise: tuple[float, float] | str, n: int) -> str:
+    if method != "auto":
+        return f"none: the closed form {method} on {n} images"
+    choice = ", the robot model chosen on held-out images" if robot_noise == "auto" else ""
+    return f"on the corners of {n} images through the robot chain{choice}"
 
 
 class _Solved(NamedTuple):
