@@ -52,6 +52,7 @@ __all__ = [
     "HALF_TURN_W",
     "PAIRINGS",
     "SETUPS",
+    "SIGN_POSES",
     "MotionArrays",
     "MotionChunk",
     "Motions",
@@ -61,12 +62,14 @@ __all__ = [
     "SelectionReport",
     "Setup",
     "align_signs",
+    "all_pair_indices",
     "camera_chain",
     "checked_motions",
     "checked_poses",
     "pair_count",
     "pair_indices",
     "select_motions",
+    "spaced_indices",
     "synchronise_signs",
 ]
 
@@ -84,6 +87,9 @@ CHUNK_SIZE = 32768
 #: Motions whose ``|w|`` (cosine of the half angle) is below this, within 5.7 degrees of a half
 #: turn, get their sign from the solution rather than from the dual scalar part alone.
 HALF_TURN_W = 0.05
+#: Beyond this many poses, :func:`synchronise_signs` takes its two-step paths through this many
+#: evenly spaced poses (O(n) time; every pose up to this many).
+SIGN_POSES = 200
 
 
 def camera_chain(T_cam_target: npt.ArrayLike, setup: str) -> Array:
@@ -129,6 +135,13 @@ def pair_indices(
         r = reference % n
         j = p + (p >= r)
         return np.full_like(p, r), j
+    return all_pair_indices(n, p)
+
+
+def all_pair_indices(n: int, p: IntArray) -> tuple[IntArray, IntArray]:
+    """Pose indices ``(i, j)``, ``i < j``, of the flat indices ``p`` of the ``"all"`` pairing
+    (row-major upper-triangular order), in closed form: any set of pairs costs only its size."""
+    p = np.asarray(p, dtype=np.int64)
     # Row i starts at flat index i*n - i*(i+1)/2; invert the quadratic, then fix rounding.
     pf = p.astype(np.float64)
     i = np.floor((2 * n - 1 - np.sqrt((2 * n - 1) ** 2 - 8 * pf)) / 2).astype(np.int64)
@@ -152,16 +165,21 @@ def synchronise_signs(g: Array, c: Array, chunk_size: int = CHUNK_SIZE) -> Array
     flips row and column i of ``M = [m_ij]``. So ``M ~ D |M| D`` with ``D = diag(s)``, and the
     two-step product ``M M[:, r]`` (paths through any pose) has the signs ``s_i s_r``. ``M`` is
     formed a block of rows at a time from Gram matrices of the dual quaternions: with
-    ``Sc(conj(p~) q~) = (p . q, p . q' + p' . q)`` (real parts p, q).
+    ``Sc(conj(p~) q~) = (p . q, p . q' + p' . q)`` (real parts p, q). Beyond ``SIGN_POSES``
+    poses the paths go through ``SIGN_POSES`` evenly spaced poses K only, ``v = M[:, K] M[K, r]``
+    with r the most decisive of K (O(n K) time, the same signs while most paths are right).
     """
     n = len(g)
-    block = max(1, chunk_size // n)  # rows per block: memory independent of the pair count
+    # the paths go through at most SIGN_POSES poses (evenly spaced): O(n) for large n
+    K = spaced_indices(n, SIGN_POSES)
+    gk, ck = (g, c) if n <= SIGN_POSES else (g[K], c[K])
+    block = max(1, chunk_size // len(gk))  # rows per block: memory independent of the pair count
 
-    def rows(I: slice) -> Array:
-        w_a = g[I, :4] @ g[:, :4].T
-        wd_a = g[I, :4] @ g[:, 4:].T + g[I, 4:] @ g[:, :4].T
-        w_b = c[I, :4] @ c[:, :4].T
-        wd_b = c[I, :4] @ c[:, 4:].T + c[I, 4:] @ c[:, :4].T
+    def rows(I: slice | IntArray) -> Array:
+        w_a = g[I, :4] @ gk[:, :4].T
+        wd_a = g[I, :4] @ gk[:, 4:].T + g[I, 4:] @ gk[:, :4].T
+        w_b = c[I, :4] @ ck[:, :4].T
+        wd_b = c[I, :4] @ ck[:, 4:].T + c[I, 4:] @ ck[:, :4].T
         return np.asarray(w_a * w_b + wd_a * wd_b)
 
     def row_blocks() -> Iterator[Array]:
@@ -173,11 +191,20 @@ def synchronise_signs(g: Array, c: Array, chunk_size: int = CHUNK_SIZE) -> Array
     def blocks() -> Iterable[Array]:
         return cached if cached is not None else row_blocks()
 
-    # the reference pose: the one with the most decisive pairs (largest row sum of |M|)
-    r = int(np.argmax(np.concatenate([np.abs(M).sum(axis=1) for M in blocks()])))
+    # the reference pose: the one with the most decisive pairs (largest row sum of |M|), among
+    # the path poses beyond SIGN_POSES (one pass over the rows then)
+    if n <= SIGN_POSES:
+        r = int(np.argmax(np.concatenate([np.abs(M).sum(axis=1) for M in blocks()])))
+    else:
+        r = int(K[np.argmax(np.abs(rows(K)).sum(axis=1))])
     col = rows(slice(r, r + 1))[0]
     v = np.concatenate([M @ col for M in blocks()])
     return np.where(v < 0, -1.0, 1.0)
+
+
+def spaced_indices(n: int, k: int) -> IntArray:
+    """``min(k, n)`` evenly spaced indices of ``range(n)`` (deterministic subsamples)."""
+    return np.unique(np.linspace(0, n - 1, min(k, n)).round().astype(np.int64))
 
 
 @dataclass(frozen=True)
@@ -310,9 +337,13 @@ class PoseMotions(Motions):
             yield self.pairs(i, j, np.arange(start, stop, dtype=np.int64))
 
     def pairs(self, i: IntArray, j: IntArray, index: IntArray) -> MotionChunk:
-        """The motions of the pose pairs ``(i, j)``, numbered ``index``."""
-        a = dualquat_multiply(dualquat_conjugate(self.g[i]), self.g[j])
-        b = dualquat_multiply(self.c[i], dualquat_conjugate(self.c[j]))
+        """The motions of the pose pairs ``(i, j)``, numbered ``index`` (``CHUNK_SIZE`` products
+        at a time, so that the intermediates stay bounded)."""
+        a, b = np.empty((len(i), 8)), np.empty((len(i), 8))
+        for k in range(0, len(i), CHUNK_SIZE):
+            I, J = i[k : k + CHUNK_SIZE], j[k : k + CHUNK_SIZE]
+            a[k : k + CHUNK_SIZE] = dualquat_multiply(dualquat_conjugate(self.g[I]), self.g[J])
+            b[k : k + CHUNK_SIZE] = dualquat_multiply(self.c[I], dualquat_conjugate(self.c[J]))
         return MotionChunk(a, b, index, i, j, aligned=True)
 
     def _all_pairs(self, size: int) -> Iterator[MotionChunk]:
@@ -360,26 +391,55 @@ class PoseMotions(Motions):
         flat = lam.transpose(1, 0, 2).reshape(12, n * 16)
         return 0.5 * (lw.transpose(1, 0, 2).reshape(12, n * 16) @ flat.T)
 
+    def partner_chunks(self, partners: IntArray, size: int = CHUNK_SIZE) -> Iterator[MotionChunk]:
+        """The motions of every pose i with every partner pose j (row-major: all partners of
+        pose 0, then of pose 1, ...; i = j included), a block of poses at a time, as matrix
+        products like :meth:`_all_pairs`: n times ``len(partners)`` motions in O(size) memory."""
+        g, c = self.g, self.c
+        n, k = len(g), len(partners)
+        gp, cp = g[partners], dualquat_conjugate(c[partners])
+        rows = max(1, size // k)
+        for i0 in range(0, n, rows):
+            I = np.arange(i0, min(i0 + rows, n))
+            La = dualquat_left_matrix(dualquat_conjugate(g[I])).reshape(-1, 8)
+            Lb = dualquat_left_matrix(c[I]).reshape(-1, 8)
+            a = (La @ gp.T).reshape(len(I), 8, k).transpose(0, 2, 1).reshape(-1, 8)
+            b = (Lb @ cp.T).reshape(len(I), 8, k).transpose(0, 2, 1).reshape(-1, 8)
+            i, j = np.repeat(I, k), np.tile(partners, len(I))
+            yield MotionChunk(a, b, np.arange(len(i), dtype=np.int64), i, j, aligned=True)
+
+    def sampled_pairs(self, count: int) -> MotionChunk:
+        """About ``count`` motions of the ``"all"`` pairing, evenly spaced in its order (flat
+        indices ``0, s, 2 s, ...`` with ``s = max(1, pairs // count)``): every pair when there
+        are at most ``count``, and never more than that sample in memory."""
+        step = max(1, pair_count(self.n_poses) // count)
+        p = np.arange(0, pair_count(self.n_poses), step, dtype=np.int64)
+        i, j = all_pair_indices(self.n_poses, p)
+        return self.pairs(i, j, p)
+
     def small_rotation_pairs(
         self, min_angle: float, chunk_size: int = CHUNK_SIZE
     ) -> tuple[IntArray, IntArray]:
         """Pairs ``i < j`` (all-pairs order) whose gripper or camera motion rotates by at most
-        ``min_angle``: ``|g_i . g_j| >= cos(min_angle / 2)`` on the real parts (same for c)."""
+        ``min_angle``: ``|g_i . g_j| >= cos(min_angle / 2)`` on the real parts (same for c).
+
+        The candidates are the near neighbours of each real part among the real parts and their
+        negatives (a k-d tree, O(n log n) plus the pairs found, ``|q_i -+ q_j|^2 = 2 -+ 2 q_i .
+        q_j``), then tested exactly; ``chunk_size`` is kept for the callers' signature."""
+        from scipy.spatial import cKDTree
+
         n = len(self.g)
-        block = max(1, chunk_size // n)
         cos_half = np.cos(0.5 * min_angle)
-        found_i: list[IntArray] = []
-        found_j: list[IntArray] = []
-        for k in range(0, n, block):
-            w_a = np.abs(self.g[k : k + block, :4] @ self.g[:, :4].T)
-            w_b = np.abs(self.c[k : k + block, :4] @ self.c[:, :4].T)
-            small = (w_a >= cos_half) | (w_b >= cos_half)
-            i, j = np.nonzero(small)
-            i = i + k
-            keep = j > i
-            found_i.append(i[keep])
-            found_j.append(j[keep])
-        return np.concatenate(found_i), np.concatenate(found_j)
+        radius = np.sqrt(max(2.0 - 2.0 * cos_half, 0.0)) * (1.0 + 1e-6) + 1e-12
+        found: list[IntArray] = []
+        for q in (self.g[:, :4], self.c[:, :4]):
+            pairs = cKDTree(np.concatenate([q, -q])).query_pairs(radius, output_type="ndarray")
+            i, j = np.sort(pairs % n, axis=1).T
+            keep = (i < j) & (np.abs(np.sum(q[i] * q[j], axis=1)) >= cos_half)
+            found.append(i[keep] * n + j[keep])
+        # unique pairs in all-pairs order (i, then j), both sides merged
+        key = np.unique(np.concatenate(found).astype(np.int64))
+        return key // n, key % n
 
 
 #: Motions rotating less than this (degrees) on either side are dropped by :func:`select_motions`.

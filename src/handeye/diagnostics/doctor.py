@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from handeye.estimation.robust import congruence_outliers
+from handeye.estimation.robust import MAX_SCREEN_PAIRS, congruence_outliers
 from handeye.geometry import (
     quat_conjugate,
     quat_left_matrix,
@@ -81,6 +81,9 @@ KNOWN_SCALES = {
 }
 #: At most this many motions are used by each test (a fixed subsample of the pairs).
 MAX_MOTIONS = 2000
+#: The median angle difference is over every pair up to ``MAX_SCREEN_PAIRS``, else over an
+#: evenly spaced sample of this many.
+ANGLE_PAIRS = 20_000
 #: Reweightings of the robust fits (Cauchy weights at 2.5 robust standard deviations).
 IRLS_ROUNDS = 3
 
@@ -146,17 +149,18 @@ class Diagnosis:
 
 
 def _motions(G: Array, C: Array) -> tuple[Array, Array]:
-    """Rotation quaternions (k, 4) of a subsample of all-pairs motions, signs synchronised."""
-    m = PoseMotions(G, C)
-    chunk = m.all()
-    step = max(1, len(chunk.a) // MAX_MOTIONS)
-    return chunk.a[::step], chunk.b[::step]
+    """Dual quaternions (k, 8) of an evenly spaced sample of at most about ``MAX_MOTIONS``
+    all-pairs motions, signs synchronised (only the sample is formed)."""
+    chunk = PoseMotions(G, C).sampled_pairs(MAX_MOTIONS)
+    return chunk.a, chunk.b
 
 
 def _angle_congruence(G: Array, C: Array) -> float:
-    """Median |angle difference| (radians) of matched motions (eq. 15), over all pairs."""
+    """Median |angle difference| (radians) of matched motions (eq. 15), over all pairs (an evenly
+    spaced sample of ``ANGLE_PAIRS`` beyond ``MAX_SCREEN_PAIRS``: a median's standard error
+    is then below 1% of the spread)."""
     m = PoseMotions(G, C)
-    chunk = m.all()
+    chunk = m.all() if m.count <= MAX_SCREEN_PAIRS else m.sampled_pairs(ANGLE_PAIRS)
     return float(np.median(np.abs(screw_congruence_dualquat(chunk.a, chunk.b).angle_diff)))
 
 

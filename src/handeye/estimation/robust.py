@@ -16,6 +16,7 @@ r"""A robust start: screw-congruence pre-filter, then RANSAC over minimal sets o
 from __future__ import annotations
 
 import itertools
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,12 +32,22 @@ from handeye.geometry import (
     transform_from_dualquat,
     transform_inverse,
 )
-from handeye.motions import PoseMotions
+from handeye.motions import MotionChunk, PoseMotions, pair_count, spaced_indices
 from handeye.solvers.daniilidis import line_coefficients, rank_deficiencies, solve_grams
 
-__all__ = ["INLIER_SHARE", "RobustStart", "congruence_outliers", "ransac"]
+__all__ = [
+    "INLIER_SHARE",
+    "MAX_SCORED_POSES",
+    "MAX_SCREEN_PAIRS",
+    "SAMPLED_PAIRS",
+    "RobustStart",
+    "congruence_outliers",
+    "ransac",
+    "screening_partners",
+]
 
 Array = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 
 #: A pose is set aside when its median congruence error exceeds this many times the median pose's.
 PREFILTER_FACTOR = 8.0
@@ -47,6 +58,16 @@ PREFILTER_FLOOR = np.radians(0.05)
 INLIER_SHARE = 0.999
 #: Minimal sets solved together in one batched computation.
 BATCH = 32
+#: The pre-filter takes every pair up to this many (n <= 1000 poses); beyond, each pose is
+#: paired with a fixed sample of partner poses (:func:`screening_partners`).
+MAX_SCREEN_PAIRS = 500_000
+#: ... and about this many pairs in all (``SAMPLED_PAIRS / n`` partners per pose) ...
+SAMPLED_PAIRS = 200_000
+#: ... at least this many partners per pose.
+MIN_PARTNERS = 32
+#: RANSAC scores its hypotheses on at most this many poses (evenly spaced); the inliers of the
+#: best one are then judged on every pose.
+MAX_SCORED_POSES = 1000
 
 
 @dataclass(frozen=True)
@@ -67,28 +88,53 @@ def congruence_outliers(
 
     The score of a pose is the median over its pairs of ``|angle difference|`` (radians), or of
     the pitch difference scaled to radians by the typical translation where that is larger
-    (``use_pitch``; angles alone do not depend on the units or on inverted poses).
+    (``use_pitch``; angles alone do not depend on the units or on inverted poses). Every pair
+    while there are at most ``MAX_SCREEN_PAIRS``; beyond, each pose is paired with
+    :func:`screening_partners` (the pairs of a pose are then a sample, O(n) in all).
     """
     n = motions.n_poses
-    chunk = motions.all()
-    assert chunk.i is not None and chunk.j is not None
-    cong = screw_congruence_dualquat(chunk.a, chunk.b)
-    angle_err = np.abs(cong.angle_diff)
+    exact = pair_count(n) <= MAX_SCREEN_PAIRS
+    partners = np.arange(n) if exact else screening_partners(n)
+    chunks = motions.chunks(max(motions.count, 1)) if exact else motions.partner_chunks(partners)
+    parts = [(c.i, c.j, *_congruence_errors(c)) for c in chunks]
+    i, j, angle_err, pitch_abs, pitched, length2 = (
+        np.concatenate(x) for x in zip(*parts, strict=True)
+    )
     # pitch differences in radian-equivalents: divide by the typical translation of the motions
-    length = np.median(2.0 * np.linalg.norm(chunk.a[:, 4:], axis=1)) + 1e-12
-    rotates = np.abs(np.linalg.norm(chunk.a[:, 1:4], axis=1)) > np.sin(np.radians(10.0) / 2)
-    pitch_err = np.where(rotates & cong.axis_defined, np.abs(cong.pitch_diff) / length, 0.0)
+    length = np.median(length2) + 1e-12
+    pitch_err = np.where(pitched, pitch_abs / length, 0.0)
     if not use_pitch:
         pitch_err = np.zeros_like(angle_err)
     err = np.maximum(angle_err, pitch_err)
-    M = np.zeros((n, n))
-    M[chunk.i, chunk.j] = err
-    M[chunk.j, chunk.i] = err
-    np.fill_diagonal(M, np.nan)
+    if exact:
+        M = np.zeros((n, n))
+        M[i, j] = err
+        M[j, i] = err
+        np.fill_diagonal(M, np.nan)
+    else:  # rows: poses; columns: partners (a pose with itself is no pair)
+        M = err.reshape(n, len(partners))
+        M[i.reshape(n, -1) == j.reshape(n, -1)] = np.nan
     scores = np.nanmedian(M, axis=1)
     typical = float(np.median(scores))
     flags = scores > max(PREFILTER_FACTOR * typical, PREFILTER_FLOOR)
     return flags, scores
+
+
+def screening_partners(n: int) -> IntArray:
+    """The partner poses (evenly spaced, deterministic) each pose is paired with when the
+    ``n (n - 1) / 2`` pairs exceed ``MAX_SCREEN_PAIRS``: ``SAMPLED_PAIRS / n`` of them, at
+    least ``MIN_PARTNERS``."""
+    return spaced_indices(n, max(MIN_PARTNERS, SAMPLED_PAIRS // n))
+
+
+def _congruence_errors(chunk: MotionChunk) -> tuple[Array, Array, NDArray[np.bool_], Array]:
+    """Per motion: |angle difference| (radians), |pitch difference| (m), whether the pitch is
+    defined (the motion rotates by 10 degrees or more), and twice the gripper translation
+    norm (m)."""
+    cong = screw_congruence_dualquat(chunk.a, chunk.b)
+    length2 = 2.0 * np.linalg.norm(chunk.a[:, 4:], axis=1)
+    rotates = np.abs(np.linalg.norm(chunk.a[:, 1:4], axis=1)) > np.sin(np.radians(10.0) / 2)
+    return np.abs(cong.angle_diff), np.abs(cong.pitch_diff), rotates & cong.axis_defined, length2
 
 
 def _chordal_means(q: Array) -> Array:
@@ -138,23 +184,42 @@ def _chi2_3_quantile(p: float) -> float:
     return 2.0 * float(gammaincinv(1.5, p))
 
 
-def _held_out_scores(errors: Array, triples: NDArray[np.int64]) -> tuple[Array, float]:
+def _held_out_scores(errors: Array, members: NDArray[np.bool_]) -> tuple[Array, float]:
     """Scores (h,) of the hypotheses and the quantile (a probability) a correct score sits at.
 
-    A minimal set fits its own three poses almost exactly, so the plain median of the n squared
-    errors is, with few poses, one of those (n = 5) and far too small as a scale. The score is
-    instead the k-th smallest error over the m = n - 3 poses outside the set, with k = ceil(n/2)
-    - 3 (at least 1): the same breakdown as the plain median (right while half the poses are
-    good), and for correct poses about the k/(m+1) quantile of the errors' distribution. With no
-    pose outside (n = 3) the score is the plain median.
+    ``errors`` (h, m) are the squared errors of the m scored poses, ``members`` (h, m) marks
+    the poses of each hypothesis's own minimal set. A minimal set fits its own three poses almost
+    exactly, so the plain median of the m squared errors is, with few poses, one of those (m = 5)
+    and far too small as a scale. The score is instead the k-th smallest error over the poses
+    outside the set, with k = ceil(m/2) - 3 (at least 1): the same breakdown as the plain median
+    (right while half the poses are good), and for correct poses about the k/(m-2) quantile of
+    the errors' distribution. With no pose outside (m = 3) the score is the plain median.
     """
     n = errors.shape[1]
     if n <= 3:
         return np.median(errors, axis=1), 0.5
-    held_out = errors.copy()
-    np.put_along_axis(held_out, triples, np.inf, axis=1)
+    held_out = np.where(members, np.inf, errors)
     k = max(1, (n + 1) // 2 - 3)
     return np.sort(held_out, axis=1)[:, k - 1], k / (n - 2)
+
+
+def _minimal_sets(m: int, hypotheses: int, gen: np.random.Generator) -> Iterator[NDArray[np.int64]]:
+    """Batches of minimal sets (sorted triples of indices into a pool of m poses): every triple
+    when m <= 8; else random ones, ``BATCH`` a batch (a random permutation's first three up to
+    ``MAX_SCORED_POSES`` poses, three distinct uniform draws beyond, O(1) per set)."""
+    if m <= 8:  # few enough to try every triple
+        yield np.array(list(itertools.combinations(range(m), 3)))
+        return
+    for _ in range(max(1, hypotheses // BATCH)):
+        if m <= MAX_SCORED_POSES:
+            yield np.sort(np.argsort(gen.random((BATCH, m)), axis=1)[:, :3], axis=1)
+            continue
+        sets = np.sort(gen.integers(0, m, (BATCH, 3)), axis=1)
+        repeated = (sets[:, 0] == sets[:, 1]) | (sets[:, 1] == sets[:, 2])
+        while repeated.any():  # redraw the few sets with a repeated pose
+            sets[repeated] = np.sort(gen.integers(0, m, (int(repeated.sum()), 3)), axis=1)
+            repeated = (sets[:, 0] == sets[:, 1]) | (sets[:, 1] == sets[:, 2])
+        yield sets
 
 
 def ransac(
@@ -192,22 +257,18 @@ def ransac(
     if len(pool) < 3:
         pool = np.arange(n)
     length = float(np.median(np.linalg.norm(T_cam_target[:, :3, 3], axis=1)))
-    if len(pool) <= 8:  # few enough to try every triple
-        batches = [np.array(list(itertools.combinations(range(len(pool)), 3)))]
-    else:
-        batches = [
-            np.sort(np.argsort(gen.random((BATCH, len(pool))), axis=1)[:, :3], axis=1)
-            for _ in range(max(1, hypotheses // BATCH))
-        ]
-    best_score, best, tried = np.inf, (np.eye(4), np.eye(4), np.zeros(n)), 0
-    for triples in batches:
+    scored = spaced_indices(n, MAX_SCORED_POSES)  # every pose up to MAX_SCORED_POSES
+    G_s, T_s = T_base_gripper[scored], T_cam_target[scored]
+    best_score, best, tried = np.inf, (np.eye(4), np.eye(4), np.zeros(len(scored))), 0
+    for triples in _minimal_sets(len(pool), hypotheses, gen):
         sets = pool[triples]
         X, Y, ok = _hypotheses(motions, sets)
         if ok.any():
             X, Y, sets = X[ok], Y[ok], sets[ok]
         tried += len(X)
-        errors = _prediction_errors(T_base_gripper, T_cam_target, X, Y, setup, length)
-        scores, share = _held_out_scores(errors, sets)
+        errors = _prediction_errors(G_s, T_s, X, Y, setup, length)
+        members = (scored[None, :, None] == sets[:, None, :]).any(axis=2)
+        scores, share = _held_out_scores(errors, members)
         # the errors mix rotation and translation with unequal weights: their distribution lies
         # between chi-square(3) and chi-square(6) times a scale; chi-square(3) gives the wider
         # bound (this only gives the start)
@@ -220,6 +281,10 @@ def ransac(
         if (1.0 - inlier_share**3) ** tried < 1e-6:
             break
     X_best, Y_best, errors_best = best
+    if len(scored) < n:  # the best hypothesis judged on every pose
+        errors_best = _prediction_errors(
+            T_base_gripper, T_cam_target, X_best[None], Y_best[None], setup, length
+        )[0]
     inliers = errors_best <= bound * max(best_score, 1e-30)
     scale = float(np.sqrt(best_score / _chi2_3_quantile(share)))
     return RobustStart(X_best, Y_best, inliers, scale, tried)
