@@ -33,7 +33,12 @@ from handeye.geometry import (
     transform_inverse,
 )
 from handeye.motions import MotionChunk, PoseMotions, pair_count, spaced_indices
-from handeye.solvers.daniilidis import line_coefficients, rank_deficiencies, solve_grams
+from handeye.solvers.daniilidis import (
+    DEGENERATE_SPREAD,
+    line_coefficients,
+    rank_deficiencies,
+    solve_grams,
+)
 
 __all__ = [
     "INLIER_SHARE",
@@ -56,6 +61,9 @@ PREFILTER_FLOOR = np.radians(0.05)
 #: The share of correct poses an inlier test keeps (one in a thousand is set aside): RANSAC's
 #: bound here, and the model-based test of :func:`handeye.calibration.inlier_bound`.
 INLIER_SHARE = 0.999
+#: A minimal set gives a hypothesis only when two of its motions rotate by at least this much
+#: (radians, on both sides) about distinct axes (:func:`_rotations_determine_x`).
+MIN_SET_ROTATION = np.radians(1.0)
 #: Minimal sets solved together in one batched computation.
 BATCH = 32
 #: The pre-filter takes every pair up to this many (n <= 1000 poses); beyond, each pose is
@@ -153,13 +161,37 @@ def _hypotheses(
     b = dualquat_multiply(c[i], dualquat_conjugate(c[j]))
     u = line_coefficients(a.reshape(-1, 8), b.reshape(-1, 8)).reshape(-1, 3, 12)
     sv, x = solve_grams(np.swapaxes(u, -1, -2) @ u)
-    ok = rank_deficiencies(sv) == 0
+    ok = (rank_deficiencies(sv) == 0) & _rotations_determine_x(a, b)
     X = transform_from_dualquat(x)
     # Y from the three poses: chordal mean of y_k = g_k x c_k (real parts), mean translation
     y = dualquat_multiply(dualquat_multiply(g[triples], x[:, None, :]), c[triples])
     qY = _chordal_means(y[..., :4])
     tY = np.mean(transform_from_dualquat(y)[..., :3, 3], axis=1)
     return X, transform_from(matrix_from_quat(qY), tY), ok
+
+
+def _rotations_determine_x(a: Array, b: Array) -> NDArray[np.bool_]:
+    """(h,) whether the three motions (h, 3, 8) of each minimal set determine X: two of them, at
+    least, rotate by ``MIN_SET_ROTATION`` or more on both sides, about gripper axes spread by
+    ``DEGENERATE_SPREAD`` or more (:func:`~handeye.solvers.daniilidis.axis_spread` of their
+    vector parts ``sin(theta/2) n``).
+
+    The rank test of the singular values is relative to the noise, and a set of (near) pure
+    translations passes it on noisy data: its X is then free about (or along) the missing axis,
+    and such a hypothesis fits every other pose that shares its orientations as well as the right
+    one, so those poses could outvote the few that rotate (a gantry scan with a few tilted views).
+    """
+    sine = np.sin(0.5 * MIN_SET_ROTATION)
+    va = (
+        a[..., 1:4]
+        * (
+            (np.linalg.norm(a[..., 1:4], axis=-1) > sine)
+            & (np.linalg.norm(b[..., 1:4], axis=-1) > sine)
+        )[..., None]
+    )
+    eig = np.linalg.eigvalsh(np.swapaxes(va, -1, -2) @ va)  # (h, 3) ascending
+    ratio = eig[:, 1] / np.maximum(np.sum(eig, axis=1), 1e-300)
+    return np.arcsin(np.sqrt(np.clip(ratio, 0.0, 1.0))) >= DEGENERATE_SPREAD
 
 
 def _prediction_errors(
@@ -201,6 +233,27 @@ def _held_out_scores(errors: Array, members: NDArray[np.bool_]) -> tuple[Array, 
     held_out = np.where(members, np.inf, errors)
     k = max(1, (n + 1) // 2 - 3)
     return np.sort(held_out, axis=1)[:, k - 1], k / (n - 2)
+
+
+def _scored(
+    G: Array,
+    T: Array,
+    X: Array,
+    Y: Array,
+    sets: NDArray[np.int64],
+    scored: IntArray,
+    setup: str,
+    length: float,
+) -> tuple[Array, Array, float, float]:
+    """Scores (h,), squared errors (h, m) of the m ``scored`` poses (G, T), the quantile of a
+    correct score and the inlier bound (in units of the score) of hypotheses from ``sets``."""
+    errors = _prediction_errors(G, T, X, Y, setup, length)
+    members = (scored[None, :, None] == sets[:, None, :]).any(axis=2)
+    scores, share = _held_out_scores(errors, members)
+    # the errors mix rotation and translation with unequal weights: their distribution lies
+    # between chi-square(3) and chi-square(6) times a scale; chi-square(3) gives the wider
+    # bound (this only gives the start)
+    return scores, errors, share, _chi2_3_quantile(INLIER_SHARE) / _chi2_3_quantile(share)
 
 
 def _minimal_sets(m: int, hypotheses: int, gen: np.random.Generator) -> Iterator[NDArray[np.int64]]:
@@ -260,19 +313,17 @@ def ransac(
     scored = spaced_indices(n, MAX_SCORED_POSES)  # every pose up to MAX_SCORED_POSES
     G_s, T_s = T_base_gripper[scored], T_cam_target[scored]
     best_score, best, tried = np.inf, (np.eye(4), np.eye(4), np.zeros(len(scored))), 0
-    for triples in _minimal_sets(len(pool), hypotheses, gen):
+    bound, share = np.inf, 0.5
+    batches = list(_minimal_sets(len(pool), hypotheses, gen))
+    fallback = batches[0]
+    for triples in batches:
         sets = pool[triples]
         X, Y, ok = _hypotheses(motions, sets)
-        if ok.any():
-            X, Y, sets = X[ok], Y[ok], sets[ok]
+        if not ok.any():  # no set of this batch determines X: the next batch
+            continue
+        X, Y, sets = X[ok], Y[ok], sets[ok]
         tried += len(X)
-        errors = _prediction_errors(G_s, T_s, X, Y, setup, length)
-        members = (scored[None, :, None] == sets[:, None, :]).any(axis=2)
-        scores, share = _held_out_scores(errors, members)
-        # the errors mix rotation and translation with unequal weights: their distribution lies
-        # between chi-square(3) and chi-square(6) times a scale; chi-square(3) gives the wider
-        # bound (this only gives the start)
-        bound = _chi2_3_quantile(INLIER_SHARE) / _chi2_3_quantile(share)
+        scores, errors, share, bound = _scored(G_s, T_s, X, Y, sets, scored, setup, length)
         k = int(np.argmin(scores))
         if scores[k] < best_score:
             best_score, best = float(scores[k]), (X[k], Y[k], errors[k])
@@ -280,6 +331,13 @@ def ransac(
         inlier_share = np.mean(best[2] <= bound * max(best_score, 1e-30))
         if (1.0 - inlier_share**3) ** tried < 1e-6:
             break
+    if not tried:  # no minimal set determines X: the best of the first batch as it is
+        sets = pool[fallback]
+        X, Y, _ = _hypotheses(motions, sets)
+        tried = len(X)
+        scores, errors, share, bound = _scored(G_s, T_s, X, Y, sets, scored, setup, length)
+        k = int(np.argmin(scores))
+        best_score, best = float(scores[k]), (X[k], Y[k], errors[k])
     X_best, Y_best, errors_best = best
     if len(scored) < n:  # the best hypothesis judged on every pose
         errors_best = _prediction_errors(
