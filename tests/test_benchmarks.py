@@ -42,3 +42,11 @@ def test_rendered_sets_run() -> None:
         "--setups", "eye-to-hand", "--boards", "chessboard:9x6:0.015",
     )  # fmt: skip
     assert "eye-to-hand: X error over 1 sets" in out and "| ours |" in out, out[-2000:]
+
+
+def test_big_inputs_quick_runs() -> None:
+    out = run_benchmark("big_inputs.py", "--quick")
+    row = next(line for line in out.splitlines() if line.startswith("| 1200 |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert float(cells[3]) < 0.05 and float(cells[4]) < 1.0  # X error: deg, mm
+    assert cells[6].endswith(f"of {1200 * 1199 // 2}")  # the pre-filter's sample is stated

@@ -43,6 +43,8 @@ WIDTH, HEIGHT = 1100, 230
 LEFT, RIGHT, TOP, BOTTOM = 60, 44, 24, 34
 #: Clipped bars get their value written above them when there are at most this many bars.
 LABEL_CLIPPED_UP_TO = 60
+#: At most this many bars per chart: beyond, a bar is the largest of consecutive poses.
+MAX_BARS = 1000
 #: The scale ends at this many times the largest inlier (or band) value; taller bars are clipped.
 HEADROOM = 1.25
 
@@ -291,23 +293,58 @@ def _legend(band: bool, outliers: bool) -> str:
     return '<p class="legend">' + " &nbsp; ".join(items) + "</p>"
 
 
+def binned(
+    values: Array, inliers: NDArray[np.bool_], band: Array | None, size: int
+) -> tuple[Array, NDArray[np.bool_], Array | None]:
+    """Bars of ``size`` consecutive poses each: the largest value (NaN-aware) and bound, and
+    "inlier" only when every pose of the bar is one (an outlier shows)."""
+    n = len(values)
+    pad = -n % size
+
+    def stack(a: Array, fill: float) -> Array:
+        return np.concatenate([a, np.full(pad, fill)]).reshape(-1, size)
+
+    top = np.max(np.where(np.isnan(v := stack(values, np.nan)), -np.inf, v), axis=1)
+    top[top == -np.inf] = np.nan
+    all_in = stack(inliers.astype(np.float64), 1.0).min(axis=1) > 0
+    return top, all_in, None if band is None else stack(band, -np.inf).max(axis=1)
+
+
 def residuals_section(calibration: Calibration, band: Band | None) -> str:
-    """The card with both charts, their legend and what a residual is."""
+    """The card with both charts, their legend and what a residual is. Beyond ``MAX_BARS``
+    poses a bar stands for ``ceil(n / MAX_BARS)`` consecutive poses (:func:`binned`)."""
     res, inliers = calibration.residuals, calibration.inliers
     charts = (
         ("Rotation", res.rotation_deg, res.rotation_rms_deg, "deg", 3, "rotation_deg"),
         ("Translation", res.translation_mm, res.translation_rms_mm, "mm", 2, "translation_mm"),
     )
+    size = -(-len(inliers) // MAX_BARS)
     figures = []
     for name, values, rms, unit, digits, key in charts:
         bound = None if band is None else getattr(band, key)
+        per = {"item": "pose", "index_label": "pose index (0-based, as in the JSON result)"}
+        shown, shown_in = values, inliers
+        if size > 1:
+            shown, shown_in, bound = binned(values, inliers, bound, size)
+            per = {
+                "item": "bar",
+                "index_label": f"bar k: the largest of poses {size}k to {size}k+{size - 1} "
+                "(0-based, as in the JSON result)",
+            }
         figures.append(
             f'<figure class="chart-figure" data-quantity="{key}"><figcaption><b>{name}</b> '
             f"residual per pose ({unit}): RMS {number(rms, digits)} {unit} over "
             f"{int(inliers.sum())} inliers, max {number(float(np.max(values[inliers])), digits)} "
             f"{unit}</figcaption>"
             + residual_chart(
-                values, inliers, rms, bound, quantity=name.lower(), unit=unit, digits=digits
+                shown,
+                shown_in,
+                rms,
+                bound,
+                quantity=name.lower(),
+                unit=unit,
+                digits=digits,
+                **per,
             )
             + "</figure>"
         )

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from handeye.motions import spaced_indices
 from handeye.report.markup import esc, script_json
 from handeye.report.svg import AXIS_COLOURS, c, nice_ticks, points
 from handeye.result import Calibration
@@ -42,6 +43,8 @@ FIXED_AXIS, POSE_AXIS = 0.14, 0.055
 CROWD = 20
 #: The gripper's path through the poses is drawn up to this many poses (a web beyond).
 PATH_UP_TO = 40
+#: Beyond this many poses the view draws a sample of them (:func:`shown_poses`).
+SCENE_POSES = 500
 #: Opacity of the gripper triads (the camera or target triads at each pose are drawn opaque).
 GRIPPER_OPACITY = 0.5
 #: Static view size (SVG user units).
@@ -61,6 +64,8 @@ def scene_data(calibration: Calibration) -> dict[str, Any] | None:
     G, T = calibration.T_base_gripper, calibration.T_cam_target
     if G is None or T is None:
         return None
+    shown = shown_poses(calibration.inliers)
+    G, T, inliers = G[shown], T[shown], calibration.inliers[shown]
     f, X, Y = calibration.frames, calibration.X, calibration.Y
     if calibration.setup == "eye-in-hand":
         fixed = [(f.base, np.eye(4)), (f.target, Y)]
@@ -85,10 +90,22 @@ def scene_data(calibration: Calibration) -> dict[str, Any] | None:
         "moving": _frame_rows(moving),
         "names": {"gripper": f.gripper, "moving": moving_name},
         "seen": np.round(1e3 * seen[:, :3, 3], 1).tolist(),
-        "outliers": np.flatnonzero(~calibration.inliers).tolist(),
+        "outliers": np.flatnonzero(~inliers).tolist(),
+        "shown": {"poses": len(shown), "of": len(calibration.inliers)},
         "path": len(G) <= PATH_UP_TO,
         "grid": _grid(origins),
     }
+
+
+def shown_poses(inliers: NDArray[np.bool_]) -> NDArray[np.int64]:
+    """The poses drawn: every pose up to ``SCENE_POSES``; beyond, ``SCENE_POSES`` evenly spaced
+    ones and up to ``SCENE_POSES`` outliers (evenly spaced among them), in order."""
+    n = len(inliers)
+    if n <= SCENE_POSES:
+        return np.arange(n)
+    outliers = np.flatnonzero(~inliers)
+    picked = outliers[spaced_indices(len(outliers), SCENE_POSES)] if len(outliers) else outliers
+    return np.union1d(spaced_indices(n, SCENE_POSES), picked)
 
 
 def _grid(origins: Array) -> dict[str, float]:
@@ -244,9 +261,20 @@ def scene_section(calibration: Calibration) -> str:
     <li><span class="dot"></span>target origin as the camera measured it</li>
     <li><span class="dot outlier"></span><span class="ring"></span>outlier poses</li>
     <li>base frame, millimetres; grid step {c(data["grid"]["step"])} mm on the base xy plane</li>
+    {_sample_note(data["shown"])}
   </ul>
   <script type="application/json" id="scene-data">{script_json(data)}</script>
 </section>"""
+
+
+def _sample_note(shown: dict[str, int]) -> str:
+    """The legend's line on a sample of the poses ("" when every pose is drawn)."""
+    if shown["poses"] == shown["of"]:
+        return ""
+    return (
+        f"<li>{shown['poses']} of the {shown['of']} poses drawn (evenly spaced, and the "
+        "outliers)</li>"
+    )
 
 
 #: The interactive view: reads ``#scene-data`` and draws on a canvas placed over the static SVG.
