@@ -86,13 +86,11 @@ def run(n: int, folder: Path, report: bool, seed: int) -> dict[str, float | int 
 
 
 def _screened_pairs(n: int) -> str:
-    """The congruence pre-filter's pairs: all of them, or the partner sample."""
-    from handeye.estimation.robust import MAX_SCREEN_PAIRS, screening_partners
+    """The congruence pre-filter's pose pairs: all of them, or the partner sample."""
+    from handeye.estimation.robust import screening_pairs
 
-    total = n * (n - 1) // 2
-    if total <= MAX_SCREEN_PAIRS:
-        return f"all {total}"
-    return f"{n * len(screening_partners(n))} of {total}"
+    used, total = screening_pairs(n)
+    return f"all {total}" if used == total else f"{used} of {total}"
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -33,7 +33,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from handeye.estimation.robust import MAX_SCREEN_PAIRS, congruence_outliers
+from handeye.estimation.robust import (
+    MAX_SCORED_POSES,
+    MAX_SCREEN_PAIRS,
+    congruence_outliers,
+    screening_pairs,
+)
 from handeye.geometry import (
     quat_conjugate,
     quat_left_matrix,
@@ -407,6 +412,7 @@ def diagnose(
     Diagnosis
     """
     G, T = np.asarray(T_base_gripper, dtype=np.float64), np.asarray(T_cam_target, dtype=np.float64)
+    n_given = len(G)
     G, T, robot_reordered, camera_reordered, figures = _without_gross_outliers(
         G, T, setup, robot_reordered, camera_reordered
     )
@@ -417,11 +423,29 @@ def diagnose(
     last = steps[-1]
     steps.append(_Step(last.G, last.T, last.fit, figures=_spread_figures(last.fit)))
     if last.fit.axis_spread < DEGENERATE_SPREAD:
-        return _diagnosis(figures, steps, with_warnings=False)
+        return _with_screening(_diagnosis(figures, steps, with_warnings=False), n_given)
     found_before = any(step.findings for step in steps)
     steps.append(_sizes_and_view(steps[-1], setup, found_before))
     steps.append(_units(steps[-1]))
-    return _diagnosis(figures, steps)
+    return _with_screening(_diagnosis(figures, steps), n_given)
+
+
+def _with_screening(diagnosis: Diagnosis, n: int) -> Diagnosis:
+    """The figure ``screening_pairs`` (the pose pairs the congruence screening compared, of all
+    pairs, and the poses RANSAC scores hypotheses on) and, when those are samples, a warning
+    that says so (big inputs: the screening is O(n), the fits use every pose)."""
+    used, total = screening_pairs(n)
+    scored = min(n, MAX_SCORED_POSES)
+    figure = {"pairs_used": used, "pairs": total, "ransac_scored_poses": scored}
+    warnings = list(diagnosis.warnings)
+    if used < total or scored < n:
+        warnings.append(
+            f"{n} poses: the screening (this doctor's tests and the robust start) compared a "
+            f"fixed sample of {used} of the {total} pose pairs and scored the RANSAC "
+            f"hypotheses on {scored} evenly spaced poses; the maximum-likelihood fit and its "
+            "inlier test use every pose"
+        )
+    return Diagnosis(diagnosis.findings, {**diagnosis.figures, "screening_pairs": figure}, warnings)
 
 
 def _spread_figures(fit: _ConventionFit) -> dict[str, Any]:

@@ -48,6 +48,7 @@ __all__ = [
     "RobustStart",
     "congruence_outliers",
     "ransac",
+    "screening_pairs",
     "screening_partners",
 ]
 
@@ -126,6 +127,15 @@ def congruence_outliers(
     typical = float(np.median(scores))
     flags = scores > max(PREFILTER_FACTOR * typical, PREFILTER_FLOOR)
     return flags, scores
+
+
+def screening_pairs(n: int) -> tuple[int, int]:
+    """(pairs the pre-filter compares, all pairs ``n (n - 1) / 2``) for ``n`` poses."""
+    total = int(pair_count(n))
+    if total <= MAX_SCREEN_PAIRS:
+        return total, total
+    k = len(screening_partners(n))
+    return n * k - k - k * (k - 1) // 2, total  # less self-pairs, partner pairs counted once
 
 
 def screening_partners(n: int) -> IntArray:
