@@ -9,7 +9,8 @@ then runs in its own process, timed (wall clock) with its peak resident memory (
     python benchmarks/big_inputs.py 5000 --no-report
     python benchmarks/big_inputs.py --quick      # 1200 poses, a smoke test of a few seconds
 
-Prints a markdown table: poses, wall time (s), peak RSS (MB), X error (rotation deg,
+Prints a markdown table: poses, wall time (s), CPU time (user + system, s: what the wall time
+is on an otherwise idle machine, up to BLAS threads), peak RSS (MB), X error (rotation deg,
 translation mm), the poses kept as inliers, and the screening's sample of pose pairs.
 """
 
@@ -34,8 +35,9 @@ def _cli(*args: str) -> list[str]:
     return [sys.executable, "-m", "handeye", *args]
 
 
-def _run_measured(argv: list[str]) -> tuple[float, float]:
-    """Wall time (s) and peak RSS (MB) of one child process; raises on a non-zero exit."""
+def _run_measured(argv: list[str]) -> tuple[float, float, float]:
+    """Wall time (s), CPU time (user + system, s) and peak RSS (MB) of one child process;
+    raises on a non-zero exit."""
     start = time.perf_counter()
     child = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     _, status, usage = os.wait4(child.pid, 0)
@@ -43,7 +45,7 @@ def _run_measured(argv: list[str]) -> tuple[float, float]:
     err = child.stderr.read().decode() if child.stderr else ""
     if os.waitstatus_to_exitcode(status) != 0:
         raise RuntimeError(f"{' '.join(argv)} failed: {err[-2000:]}")
-    return wall, usage.ru_maxrss / 1024.0  # kB on Linux
+    return wall, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024.0  # kB on Linux
 
 
 def _x_error(result: Path, truth: Path) -> tuple[float, float]:
@@ -71,12 +73,13 @@ def run(n: int, folder: Path, report: bool, seed: int) -> dict[str, float | int 
     )  # fmt: skip
     if report:
         argv += ["--report", str(folder / f"r{n}.html")]
-    wall, rss = _run_measured(argv)
+    wall, cpu, rss = _run_measured(argv)
     rot, trans = _x_error(out, data / "truth.json")
     result = json.loads(out.read_text())
     return {
         "n": n,
         "wall_s": wall,
+        "cpu_s": cpu,
         "rss_mb": rss,
         "rot_deg": rot,
         "trans_mm": trans,
@@ -103,14 +106,16 @@ def main(argv: list[str] | None = None) -> None:
     counts = (1200,) if args.quick else tuple(args.counts) or COUNTS
     print(f"`handeye calibrate -o r.json{'' if args.no_report else ' --report r.html'}`, "
           f"simulated files (noise {NOISE}), {os.cpu_count()} cores\n")  # fmt: skip
-    print("| poses | wall time (s) | peak RSS (MB) | X error (deg) | X error (mm) | inliers "
-          "| pre-filter pairs |")  # fmt: skip
-    print("|---:|---:|---:|---:|---:|---:|---|")
+    print(f"load average before: {os.getloadavg()[0]:.1f}\n")
+    print("| poses | wall time (s) | CPU time (s) | peak RSS (MB) | X error (deg) | X error (mm) "
+          "| inliers | pre-filter pairs |")  # fmt: skip
+    print("|---:|---:|---:|---:|---:|---:|---:|---|")
     with tempfile.TemporaryDirectory() as tmp:
         for n in counts:
             r = run(n, Path(tmp), not args.no_report, args.seed)
             print(
-                f"| {r['n']} | {r['wall_s']:.1f} | {r['rss_mb']:.0f} | {r['rot_deg']:.4f} "
+                f"| {r['n']} | {r['wall_s']:.1f} | {r['cpu_s']:.1f} | {r['rss_mb']:.0f} "
+                f"| {r['rot_deg']:.4f} "
                 f"| {r['trans_mm']:.3f} | {r['inliers']} | {r['pairs']} |",
                 flush=True,
             )

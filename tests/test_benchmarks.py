@@ -48,5 +48,5 @@ def test_big_inputs_quick_runs() -> None:
     out = run_benchmark("big_inputs.py", "--quick")
     row = next(line for line in out.splitlines() if line.startswith("| 1200 |"))
     cells = [c.strip() for c in row.strip("|").split("|")]
-    assert float(cells[3]) < 0.05 and float(cells[4]) < 1.0  # X error: deg, mm
-    assert cells[6].endswith(f"of {1200 * 1199 // 2}")  # the pre-filter's sample is stated
+    assert float(cells[4]) < 0.05 and float(cells[5]) < 1.0  # X error: deg, mm
+    assert cells[7].endswith(f"of {1200 * 1199 // 2}")  # the pre-filter's sample is stated

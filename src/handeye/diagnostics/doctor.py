@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from handeye.estimation.noise import NOISE_POSES
 from handeye.estimation.robust import (
     MAX_SCORED_POSES,
     MAX_SCREEN_PAIRS,
@@ -442,8 +443,9 @@ def _with_screening(diagnosis: Diagnosis, n: int) -> Diagnosis:
         warnings.append(
             f"{n} poses: the screening (this doctor's tests and the robust start) compared a "
             f"fixed sample of {used} of the {total} pose pairs and scored the RANSAC "
-            f"hypotheses on {scored} evenly spaced poses; the maximum-likelihood fit and its "
-            "inlier test use every pose"
+            f"hypotheses on {scored} evenly spaced poses"
+            + (f", and estimated the noise levels on {NOISE_POSES}" if n > NOISE_POSES else "")
+            + "; the maximum-likelihood fit and its inlier test use every pose"
         )
     return Diagnosis(diagnosis.findings, {**diagnosis.figures, "screening_pairs": figure}, warnings)
 

@@ -35,11 +35,14 @@ from numpy.typing import NDArray
 
 from handeye.estimation.likelihood import NULL_RTOL, chain_residual_model
 from handeye.estimation.model import NoiseModel
+from handeye.motions import spaced_indices
 
-__all__ = ["NoiseEstimate", "chain_mahalanobis", "estimate_noise"]
+__all__ = ["NOISE_POSES", "NoiseEstimate", "chain_mahalanobis", "estimate_noise"]
 
 #: Fisher-scoring iterations at most (linear convergence, 4-8 steps to the tolerance).
 MAX_SCORING_STEPS = 50
+#: The noise levels are estimated on at most this many poses (evenly spaced).
+NOISE_POSES = 5000
 #: Stop when no log-variance changes by more than this (0.05% in a standard deviation).
 SCORING_TOLERANCE = 1e-3
 #: Largest change of a log-variance in one scoring step (a factor of e^4, 55, in a variance).
@@ -175,7 +178,14 @@ def estimate_noise(
     Returns
     -------
     NoiseEstimate
+
+    Beyond ``NOISE_POSES`` poses the levels are estimated on ``NOISE_POSES`` evenly spaced ones
+    (their relative standard error is then about 1%): the fits
+    still use every pose.
     """
+    if len(T_base_gripper) > NOISE_POSES:
+        sample = spaced_indices(len(T_base_gripper), NOISE_POSES)
+        T_base_gripper, T_cam_target = T_base_gripper[sample], T_cam_target[sample]
     eps, A_rot, _, J = chain_residual_model(T_base_gripper, T_cam_target, X, Y, setup)
     J = J @ _free_directions(fixed)
     rot_var = max(float(np.mean(eps[:, :3] ** 2)), 1e-16)

@@ -73,7 +73,7 @@ MAX_SCREEN_PAIRS = 500_000
 #: ... and about this many pairs in all (``SAMPLED_PAIRS / n`` partners per pose) ...
 SAMPLED_PAIRS = 200_000
 #: ... at least this many partners per pose.
-MIN_PARTNERS = 32
+MIN_PARTNERS = 16
 #: RANSAC scores its hypotheses on at most this many poses (evenly spaced); the inliers of the
 #: best one are then judged on every pose.
 MAX_SCORED_POSES = 1000
