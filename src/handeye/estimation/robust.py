@@ -10,7 +10,13 @@ r"""A robust start: screw-congruence pre-filter, then RANSAC over minimal sets o
    every camera pose through the chain and is scored by an order statistic of the squared
    prediction errors of the poses outside its minimal set (least median of squares: no
    threshold needed, correct up to 50% outliers). The inliers of the best hypothesis are the
-   poses within a chi-square bound of the robust scale.
+   poses within a chi-square bound of the robust scale. A minimal set gives a hypothesis only
+   when its motions determine X (two rotations about distinct axes): pure translations leave X
+   free about the missing axes and would fit every pose of the same orientation.
+
+Big inputs: every pair up to ``MAX_SCREEN_PAIRS`` (n <= 1000); beyond, each pose is compared
+with a fixed sample of partner poses, and RANSAC scores on ``MAX_SCORED_POSES`` evenly spaced
+poses (then judges every pose with the best hypothesis): O(n) time and memory.
 """
 
 from __future__ import annotations
