@@ -61,3 +61,9 @@ def test_ransac_keeps_the_clean_poses_of_a_small_set(setup):
         m = PoseMotions(d.T_base_gripper, camera_chain(d.T_cam_target, setup))
         kept.append(ransac(d.T_base_gripper, d.T_cam_target, m, setup=setup).inliers.sum())
     assert np.mean(np.array(kept) >= 4) >= 0.9, np.bincount(kept)  # it was 5%
+
+
+def test_prefilter_of_a_single_pose_flags_nothing():
+    one = np.eye(4)[None]
+    flags, scores = congruence_outliers(PoseMotions(one, one))
+    assert flags.tolist() == [False] and scores.tolist() == [0.0]

@@ -108,6 +108,8 @@ def congruence_outliers(
     :func:`screening_partners` (the pairs of a pose are then a sample, O(n) in all).
     """
     n = motions.n_poses
+    if n < 2:  # no pair: nothing to judge
+        return np.zeros(n, dtype=bool), np.zeros(n)
     exact = pair_count(n) <= MAX_SCREEN_PAIRS
     partners = np.arange(n) if exact else screening_partners(n)
     chunks = motions.chunks(max(motions.count, 1)) if exact else motions.partner_chunks(partners)
