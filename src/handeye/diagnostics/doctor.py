@@ -34,7 +34,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from handeye.errors import ConventionError
-from handeye.estimation.robust import congruence_outliers
+from handeye.estimation.noise import NOISE_POSES
+from handeye.estimation.robust import (
+    MAX_SCORED_POSES,
+    MAX_SCREEN_PAIRS,
+    congruence_outliers,
+    screening_pairs,
+)
 from handeye.geometry import (
     quat_conjugate,
     quat_left_matrix,
@@ -90,6 +96,9 @@ KNOWN_SCALES = {
 }
 #: At most this many motions are used by each test (a fixed subsample of the pairs).
 MAX_MOTIONS = 2000
+#: The median angle difference is over every pair up to ``MAX_SCREEN_PAIRS``, else over an
+#: evenly spaced sample of this many.
+ANGLE_PAIRS = 20_000
 #: Reweightings of the robust fits (Cauchy weights at 2.5 robust standard deviations).
 IRLS_ROUNDS = 3
 
@@ -183,17 +192,18 @@ class Diagnosis:
 
 
 def _motions(G: Array, C: Array) -> tuple[Array, Array]:
-    """Rotation quaternions (k, 4) of a subsample of all-pairs motions, signs synchronised."""
-    m = PoseMotions(G, C)
-    chunk = m.all()
-    step = max(1, len(chunk.a) // MAX_MOTIONS)
-    return chunk.a[::step], chunk.b[::step]
+    """Dual quaternions (k, 8) of an evenly spaced sample of at most about ``MAX_MOTIONS``
+    all-pairs motions, signs synchronised (only the sample is formed)."""
+    chunk = PoseMotions(G, C).sampled_pairs(MAX_MOTIONS)
+    return chunk.a, chunk.b
 
 
 def _angle_congruence(G: Array, C: Array) -> float:
-    """Median |angle difference| (radians) of matched motions (eq. 15), over all pairs."""
+    """Median |angle difference| (radians) of matched motions (eq. 15), over all pairs (an evenly
+    spaced sample of ``ANGLE_PAIRS`` beyond ``MAX_SCREEN_PAIRS``: a median's standard error
+    is then below 1% of the spread)."""
     m = PoseMotions(G, C)
-    chunk = m.all()
+    chunk = m.all() if m.count <= MAX_SCREEN_PAIRS else m.sampled_pairs(ANGLE_PAIRS)
     return float(np.median(np.abs(screw_congruence_dualquat(chunk.a, chunk.b).angle_diff)))
 
 
@@ -440,6 +450,7 @@ def diagnose(
     Diagnosis
     """
     G, T = np.asarray(T_base_gripper, dtype=np.float64), np.asarray(T_cam_target, dtype=np.float64)
+    n_given = len(G)
     G, T, robot_reordered, camera_reordered, figures = _without_gross_outliers(
         G, T, setup, robot_reordered, camera_reordered
     )
@@ -450,11 +461,30 @@ def diagnose(
     last = steps[-1]
     steps.append(_Step(last.G, last.T, last.fit, figures=_spread_figures(last.fit)))
     if last.fit.axis_spread < DEGENERATE_SPREAD:
-        return _diagnosis(figures, steps, with_warnings=False)
+        return _with_screening(_diagnosis(figures, steps, with_warnings=False), n_given)
     found_before = any(step.findings for step in steps)
     steps.append(_sizes_and_view(steps[-1], setup, found_before))
     steps.append(_units(steps[-1]))
-    return _diagnosis(figures, steps)
+    return _with_screening(_diagnosis(figures, steps), n_given)
+
+
+def _with_screening(diagnosis: Diagnosis, n: int) -> Diagnosis:
+    """The figure ``screening_pairs`` (the pose pairs the congruence screening compared, of all
+    pairs, and the poses RANSAC scores hypotheses on) and, when those are samples, a warning
+    that says so (big inputs: the screening is O(n), the fits use every pose)."""
+    used, total = screening_pairs(n)
+    scored = min(n, MAX_SCORED_POSES)
+    figure = {"pairs_used": used, "pairs": total, "ransac_scored_poses": scored}
+    warnings = list(diagnosis.warnings)
+    if used < total or scored < n:
+        warnings.append(
+            f"{n} poses: the screening (this doctor's tests and the robust start) compared a "
+            f"fixed sample of {used} of the {total} pose pairs and scored the RANSAC "
+            f"hypotheses on {scored} evenly spaced poses"
+            + (f", and estimated the noise levels on {NOISE_POSES}" if n > NOISE_POSES else "")
+            + "; the maximum-likelihood fit and its inlier test use every pose"
+        )
+    return Diagnosis(diagnosis.findings, {**diagnosis.figures, "screening_pairs": figure}, warnings)
 
 
 def _spread_figures(fit: _ConventionFit) -> dict[str, Any]:
