@@ -646,3 +646,32 @@ def test_report_module_is_not_imported_by_handeye():
     env = {**os.environ, "PYTHONPATH": str(Path(handeye.__file__).parents[1])}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
     assert out.stdout.strip() == "False"
+
+
+@pytest.mark.parametrize("top", [0.011, 0.23, 0.9, 1.2, 4.4, 12.0, 130.0])
+def test_chart_ticks_are_exact_readable_values(top: float) -> None:
+    """Every y label of a residual chart is its tick's exact value (a 0.25 step reads 0.25,
+    0.50, 0.75, not 0.2, 0.5, 0.8): labels step evenly and match the grid lines."""
+    from handeye.report.residuals import residual_chart
+
+    values = np.linspace(0.1, 1.0, 12) * top
+    rms = float(np.sqrt(np.mean(values**2)))
+    svg = residual_chart(
+        values, np.ones(12, dtype=bool), rms, None, quantity="rotation", unit="deg", digits=3
+    )
+    labels = re.findall(r'text-anchor="end">([^<]*)</text>', svg)
+    ticks = [float(t) for t in labels]
+    steps = np.diff(ticks)
+    assert len(ticks) >= 3 and ticks[0] == 0.0 and ticks[-1] >= top
+    np.testing.assert_allclose(steps, steps[0], rtol=1e-12)
+    assert len(set(labels)) == len(labels)
+
+
+def test_the_diagnostics_do_not_deny_the_banners_warnings() -> None:
+    """A calibration with outliers set aside raises no warning of its own, while the banner says
+    "Usable, with warnings": the diagnostics must not say "no warnings" without qualification."""
+    d = handeye.sim.simulate(20, rng=3, outlier_fraction=0.1)
+    html = render_report(handeye.calibrate(d.T_base_gripper, d.T_cam_target))
+    assert "Usable, with warnings: 2 of 20 poses set aside as outliers" in html
+    assert "The calibration raised no warnings." not in html
+    assert "The calibration itself raised no warnings; the items below say what needs" in html

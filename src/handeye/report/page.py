@@ -84,10 +84,12 @@ def _item(i: Item, anchor: bool) -> str:
 
 def _diagnostics(items: list[Item], warnings: list[str]) -> str:
     listed = "".join(f"<li>{esc(w)}</li>" for w in warnings)
+    attention = any(i.severity in ("warn", "problem") for i in items)
     block = (
         f'<h3>Warnings from the calibration</h3><ul class="warnings">{listed}</ul>'
         if warnings
-        else '<p class="muted">The calibration raised no warnings.</p>'
+        else '<p class="muted">The calibration itself raised no warnings'
+        + ("; the items below say what needs attention.</p>" if attention else ".</p>")
     )
     # several items may share a key: the anchor goes on the first of them
     first = {i.key: k for k, i in reversed(list(enumerate(items)))}

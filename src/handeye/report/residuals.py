@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 
 from handeye.estimation.likelihood import chain_residual_model
 from handeye.report.markup import esc, number
-from handeye.report.svg import c, nice_ticks, points
+from handeye.report.svg import c, nice_ticks, points, tick_decimals
 from handeye.result import Calibration, CalibrationResult
 
 __all__ = ["Band", "expected_band", "residual_chart", "residuals_section"]
@@ -139,13 +139,13 @@ class _Frame:
         return TOP + self.plot_h * (1.0 - min(v, self.top) / self.top)
 
 
-def _grid(frame: _Frame, ticks: list[float], digits: int) -> list[str]:
-    """Horizontal grid lines and their y labels."""
+def _grid(frame: _Frame, ticks: list[float]) -> list[str]:
+    """Horizontal grid lines and their y labels, each an exact value of its tick."""
     y, plot_w = frame.y, frame.plot_w
     return [
         f'<line class="grid" x1="{LEFT}" x2="{LEFT + plot_w}" y1="{c(y(t))}" y2="{c(y(t))}"/>'
         f'<text class="tick" x="{LEFT - 6}" y="{c(y(t) + 4)}" text-anchor="end">'
-        f"{number(t, max(0, digits - 1) if t else 0)}</text>"
+        f"{number(t, tick_decimals(ticks) if t else 0)}</text>"
         for t in ticks
     ]
 
@@ -271,7 +271,7 @@ def residual_chart(
     parts = [
         f'<svg class="chart" viewBox="0 0 {WIDTH} {HEIGHT}" role="img" '
         f'aria-label="{esc(quantity)} residual per pose, {esc(unit)}">',
-        *_grid(frame, ticks, digits),
+        *_grid(frame, ticks),
         *([_band_area(frame, band)] if band is not None else []),
         *bars,
         _rms_line(frame, rms, unit, digits),

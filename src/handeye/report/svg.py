@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 
-__all__ = ["AXIS_COLOURS", "c", "nice_ticks", "points"]
+__all__ = ["AXIS_COLOURS", "c", "nice_ticks", "points", "tick_decimals"]
 
 #: x, y, z axes drawn red, green, blue (the robotics convention: RGB = xyz).
 AXIS_COLOURS = ("#d62728", "#2ca02c", "#1f6fd1")
@@ -34,3 +34,14 @@ def nice_ticks(top: float, count: int = 5) -> list[float]:
     step = next(m * magnitude for m in (1.0, 2.0, 2.5, 5.0, 10.0) if m * magnitude >= raw)
     n = math.ceil(top / step - 1e-9)
     return [k * step for k in range(n + 1)]
+
+
+def tick_decimals(ticks: list[float]) -> int:
+    """The decimals that label every tick of a 1-2-2.5-5 sequence exactly (0.25 needs two)."""
+    if len(ticks) < 2:
+        return 0
+    step = ticks[1] - ticks[0]
+    for decimals in range(12):
+        if abs(round(step, decimals) - step) <= 1e-9 * step:
+            return decimals
+    return 12
