@@ -299,7 +299,8 @@ def read_poses(
                 f"{_PLURAL[layout.rotation]}); quaternion_order does not apply"
             )
         layout = layout._replace(quaternion_order=quaternion_order)
-    return _assemble(table, layout, source, units, scale)
+    with np.errstate(over="ignore", invalid="ignore"):  # huge numbers are refused by name below
+        return _assemble(table, layout, source, units, scale)
 
 
 def _read_text(path: Path, source: str) -> str:
