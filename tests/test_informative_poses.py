@@ -96,3 +96,19 @@ def test_ransac_still_rejects_a_gross_outlier_of_a_gantry_scan():
     T[3, :3, 3] += [0.2, -0.1, 0.15]  # one untilted camera pose 27 cm off
     start = ransac(G, T, PoseMotions(G, T), setup="eye-in-hand", rng=0)
     assert not start.inliers[3] and start.inliers[FLAT:].all()
+
+
+@pytest.mark.parametrize("setup", ["eye-in-hand", "eye-to-hand"])
+@pytest.mark.parametrize("noise", [(0.0, 0.5, 0.01, 0.5), (0.0, 0.2, 0.02, 1.0)])
+def test_a_precise_camera_keeps_the_tilted_views(setup, noise):
+    """The issue's failure: with a precise camera the untilted poses' motions agree to a few
+    thousandths of a degree, and measured on that scale the tilted views' pitch differences
+    (which only motions that rotate have) looked like outliers: the pre-filter set them aside
+    and auto stopped with "only 0 of 55 motions rotate". Each test of the pre-filter is now on
+    the scale of the poses that can take it."""
+    for seed in range(5):
+        G, T, X = gantry(setup, seed, noise)
+        cal = handeye.calibrate(G, T, setup=setup)
+        assert cal.inliers[FLAT:].all(), (seed, np.flatnonzero(~cal.inliers))
+        R = cal.X[:3, :3].T @ X[:3, :3]
+        assert np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1))) < 0.5

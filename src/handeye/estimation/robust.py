@@ -22,6 +22,7 @@ poses (then judges every pose with the best hypothesis): O(n) time and memory.
 from __future__ import annotations
 
 import itertools
+import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass
 
@@ -119,22 +120,40 @@ def congruence_outliers(
     )
     # pitch differences in radian-equivalents: divide by the typical translation of the motions
     length = np.median(length2) + 1e-12
-    pitch_err = np.where(pitched, pitch_abs / length, 0.0)
-    if not use_pitch:
-        pitch_err = np.zeros_like(angle_err)
-    err = np.maximum(angle_err, pitch_err)
+    pitch_err = np.where(pitched & use_pitch, pitch_abs / length, np.nan)
+    angle_scores = _pose_medians(angle_err, i, j, n, partners, exact)
+    pitch_scores = _pose_medians(pitch_err, i, j, n, partners, exact)
+    # each test on the scale of the poses that can take it: motions too small to have a pitch
+    # (poses of one orientation, a gantry's scan) must not set the scale of those that have one
+    flags = _beyond_typical(angle_scores) | _beyond_typical(pitch_scores)
+    return flags, np.fmax(angle_scores, pitch_scores)
+
+
+def _pose_medians(
+    err: Array, i: IntArray, j: IntArray, n: int, partners: IntArray, exact: bool
+) -> Array:
+    """Per pose, the median of ``err`` (NaN: not defined) over its pairs; NaN without any."""
     if exact:
-        M = np.zeros((n, n))
+        M = np.full((n, n), np.nan)
         M[i, j] = err
         M[j, i] = err
-        np.fill_diagonal(M, np.nan)
     else:  # rows: poses; columns: partners (a pose with itself is no pair)
-        M = err.reshape(n, len(partners))
+        M = err.reshape(n, len(partners)).copy()
         M[i.reshape(n, -1) == j.reshape(n, -1)] = np.nan
-    scores = np.nanmedian(M, axis=1)
-    typical = float(np.median(scores))
-    flags = scores > max(PREFILTER_FACTOR * typical, PREFILTER_FLOOR)
-    return flags, scores
+    with warnings.catch_warnings():  # a pose without a defined pair: NaN, said by the caller
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmedian(M, axis=1)
+
+
+def _beyond_typical(scores: Array) -> NDArray[np.bool_]:
+    """Scores beyond ``PREFILTER_FACTOR`` times the median score (of the poses that have one)
+    and beyond ``PREFILTER_FLOOR``; a pose without a score is not flagged."""
+    defined = np.isfinite(scores)
+    if not defined.any():
+        return np.zeros(len(scores), dtype=bool)
+    typical = float(np.median(scores[defined]))
+    bound = max(PREFILTER_FACTOR * typical, PREFILTER_FLOOR)
+    return defined & (np.where(defined, scores, 0.0) > bound)
 
 
 def screening_pairs(n: int) -> tuple[int, int]:
