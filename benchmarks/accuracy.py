@@ -25,10 +25,10 @@ Sections (``--section``, several allowed; default ``closed-forms``, the original
 - ``speed``: ``auto`` on 20 and 100 poses, with OpenCV's Daniilidis beside it (run alone).
 - ``auto`` = all sections but ``closed-forms``; ``all`` = every section.
 
-Run: ``PYTHONPATH=src python benchmarks/accuracy.py [TRIALS] [--section NAME ...] [--quick]
-[--processes 2]`` (TRIALS: data sets per cell of closed-forms, default 200). Tables go to stdout
-(markdown), progress to stderr. ``--quick`` runs about a tenth of the trials (a smoke test, not
-figures to record).
+Run: ``PYTHONPATH=src python benchmarks/accuracy.py [TRIALS] [--section NAME ...] [--quick |
+--smoke] [--processes 2]`` (TRIALS: data sets per cell of closed-forms, default 200). Tables go to
+stdout (markdown), progress to stderr. ``--quick`` runs about a tenth of the trials (a quick
+look, not figures to record), ``--smoke`` two a cell (the test that the script runs).
 """
 
 from __future__ import annotations
@@ -71,6 +71,16 @@ CHI2_3_95 = 7.8147
 Z_95 = 1.959964
 #: bootstrap resamples for the Monte-Carlo standard errors
 BOOTSTRAP = 400
+
+
+def _run_kind(args: argparse.Namespace) -> str:
+    return "; QUICK run" if args.quick else "; SMOKE run" if args.smoke else ""
+
+
+def trials_for(full: int, floor: int, scale: float) -> int:
+    """Trials of a cell: ``full`` times ``scale`` (at least ``floor``); 2 for a smoke run
+    (``scale`` 0: the script runs, the figures mean nothing)."""
+    return 2 if scale == 0 else max(floor, round(full * scale))
 
 
 def scaled(s: float) -> Noise:
@@ -304,7 +314,7 @@ def efficiency_trial(
 
 
 def section_efficiency(scale: float, processes: int) -> None:
-    base, head = max(20, round(200 * scale)), max(40, round(800 * scale))
+    base, head = trials_for(200, 20, scale), trials_for(800, 40, scale)
     cells = [(setup, regime, n) for setup in SETUPS for regime in REGIMES for n in EFFICIENCY_POSES]
     tasks = [
         (setup, regime, n, c, t)
@@ -603,7 +613,7 @@ def outlier_trial(task: tuple[str, str, float, int, int, int]) -> dict[str, Any]
 
 
 def section_outliers(scale: float, processes: int) -> None:
-    trials = max(10, round(150 * scale))
+    trials = trials_for(150, 10, scale)
     cells = [
         (setup, kind, f, n)
         for kind in OUTLIER_KINDS
@@ -759,7 +769,7 @@ def coverage(e: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, float]:
 
 
 def section_uncertainty(scale: float, processes: int) -> None:
-    trials = max(50, round(800 * scale))
+    trials = trials_for(800, 50, scale)
     cells = [(setup, n) for setup in SETUPS for n in UNCERTAINTY_POSES]
     tasks = [(*cell, c, t) for c, cell in enumerate(cells) for t in range(trials)]
     records = run_trials(uncertainty_trial, tasks, processes, "uncertainty")
@@ -945,8 +955,8 @@ def degeneracy_trial(task: tuple[str, str, int, int, int]) -> dict[str, Any]:
 
 
 def section_degeneracy(scale: float, processes: int) -> None:
-    trials = max(10, round(150 * scale))
-    spread_trials = max(20, round(250 * scale))
+    trials = trials_for(150, 10, scale)
+    spread_trials = trials_for(250, 20, scale)
     cells = [(k, setup) for k in EXPECTED_UNOBSERVABLE for setup in SETUPS]
     tasks = [
         (k, setup, int(generator(5, c, t).integers(10, 31)), c, t)
@@ -1130,7 +1140,7 @@ def doctor_trial(task: tuple[str, int, int, int]) -> dict[str, tuple[list[str], 
 
 
 def section_doctor(scale: float, processes: int) -> None:
-    trials = max(20, round(500 * scale))
+    trials = trials_for(500, 20, scale)
     tasks = [
         (setup, int(generator(7, c, t).integers(10, 31)), c, t)
         for c, setup in enumerate(SETUPS)
@@ -1179,7 +1189,7 @@ def section_doctor(scale: float, processes: int) -> None:
 
 def section_speed(scale: float, processes: int) -> None:
     cv2 = _cv2()
-    sets, repeats = max(5, round(30 * scale)), 5
+    sets, repeats = trials_for(30, 5, scale), 5
     print(
         f"Median of {sets} data sets x {repeats} calls, eye-in-hand, Noise.typical(), one process "
         f"(load average before: {os.getloadavg()[0]:.2f}, {os.cpu_count()} cores); OpenCV's "
@@ -1261,26 +1271,29 @@ def main() -> None:
         choices=["closed-forms", *SECTIONS, "auto", "all"],
     )
     parser.add_argument("--quick", action="store_true", help="about a tenth of the trials")
+    parser.add_argument(
+        "--smoke", action="store_true", help="2 trials a cell: that it runs (for the tests)"
+    )
     parser.add_argument("--processes", type=int, default=2)
     args = parser.parse_args()
     chosen: list[str] = []
     for s in args.section:
         chosen += {"auto": list(SECTIONS), "all": ["closed-forms", *SECTIONS]}.get(s, [s])
     chosen = list(dict.fromkeys(chosen))
-    scale = 0.1 if args.quick else 1.0
+    scale = 0.0 if args.smoke else 0.1 if args.quick else 1.0
     cv2 = _cv2()
     start = time.perf_counter()
     if any(s != "closed-forms" for s in chosen):
         print(
             f"handeye {handeye.__version__}, OpenCV {cv2.__version__}, numpy {np.__version__}; "
             f"{os.cpu_count()} cores, {args.processes} worker processes, load average "
-            f"{os.getloadavg()[0]:.2f} at the start{'; QUICK run' if args.quick else ''}\n"
+            f"{os.getloadavg()[0]:.2f} at the start{_run_kind(args)}\n"
         )
     for s in chosen:
         t0 = time.perf_counter()
         print(f"[{s}] starting", file=sys.stderr, flush=True)
         if s == "closed-forms":
-            section_closed_forms(max(10, round(args.trials * scale)), args.processes)
+            section_closed_forms(trials_for(args.trials, 10, scale), args.processes)
         else:
             print(f"## {TITLES[s]}\n")
             SECTIONS[s](scale, args.processes)

@@ -28,7 +28,7 @@ def run_benchmark(*argv: str) -> str:
 def test_accuracy_sections_run() -> None:
     pytest.importorskip("cv2")
     out = run_benchmark(
-        "accuracy.py", "2", "--quick", "--processes", "1",
+        "accuracy.py", "2", "--smoke", "--processes", "1",
         "--section", "closed-forms", "doctor",
     )  # fmt: skip
     for heading in ("### eye-in-hand: X, median error", "## The convention doctor"):
