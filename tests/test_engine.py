@@ -24,11 +24,7 @@ from handeye.geometry import (
 )
 from handeye.geometry.camera import intrinsic_vector, project
 from handeye.sim import Noise, add_noise, simulate
-
-K = np.array([[1000.0, 0, 640], [0, 990.0, 480], [0, 0, 1]])
-DIST = np.array([0.05, -0.1, 0.001, 0.0005, 0.02])
-BOARD = np.array([[c * 0.03 - 0.12, r * 0.03 - 0.075, 0.0] for r in range(6) for c in range(9)])
-SETUPS = ["eye-in-hand", "eye-to-hand"]
+from test_reprojection import BOARD, DIST, SETUPS, K  # the camera and board of those tests
 
 
 class Similarity:
