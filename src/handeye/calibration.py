@@ -320,7 +320,6 @@ def calibrate_poses(
     if method != AUTO:
         closed = _calibrate_closed_form(poses, solvers.get(method), pairing=pairing, frames=frames)
         return closed.with_warnings(*poses.repairs)
-    _check_rotation_content(poses)
     diagnosis = diagnose(poses.T_base_gripper, poses.T_cam_target, setup=poses.setup)
     notes: list[str] = list(poses.repairs)
     if diagnosis.findings:
