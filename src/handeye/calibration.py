@@ -26,6 +26,11 @@ from handeye.estimation.likelihood import Fit, fit_maximum_likelihood
 from handeye.estimation.model import Loss, NoiseModel, check_loss
 from handeye.estimation.noise import NoiseEstimate, chain_mahalanobis, estimate_noise
 from handeye.estimation.robust import INLIER_SHARE, congruence_outliers, ransac
+from handeye.estimation.uncertainty import (
+    adequacy_bound,
+    adequacy_statistic,
+    jackknife_covariance,
+)
 from handeye.geometry import average_transforms
 from handeye.motions import Pairing, PoseMotions
 from handeye.poses import Poses, check_setup
@@ -36,6 +41,7 @@ from handeye.records import (
     Observability,
     Refinement,
     Screening,
+    Uncertainty,
 )
 from handeye.result import Calibration, Frames
 from handeye.solvers.daniilidis import DEFAULT_MIN_ROTATION, degeneracy_error, solve_motions
@@ -429,7 +435,14 @@ def calibrate_auto(
     closed = _closed_start(poses, robust.inliers, strict)
     fitted = _fit_with_inlier_test(poses, robust, closed, noise, loss)
     fit, inliers = fitted.fit, fitted.inliers
-    covariance = _undetermined_covariance(fit.covariance, closed.observability.rank_deficiency)
+    deficiency = closed.observability.rank_deficiency
+    uncertainty = _uncertainty(fit, deficiency)
+    covariance = _undetermined_covariance(
+        fit.covariance
+        if uncertainty.kind == "linearised"
+        else jackknife_covariance(fit.leave_one_out),
+        deficiency,
+    )
     return Calibration(
         X=fit.X,
         Y=fit.Y,
@@ -459,6 +472,39 @@ def calibrate_auto(
         if noise is not None
         else NoiseLevels("estimated", fitted.model, NOISE_NOTE),
         refinement=Refinement(fit.iterations, fit.converged, fit.message, fit.cost, loss),
+        uncertainty=uncertainty,
+    )
+
+
+def _uncertainty(fit: Fit, deficiency: int) -> Uncertainty:
+    """The model-adequacy test of the last fit (:mod:`handeye.estimation.uncertainty`): the
+    linearised covariance while the model is adequate, else the jackknife over the poses."""
+    n = len(fit.leave_one_out)
+    C_J = jackknife_covariance(fit.leave_one_out)
+    statistic, _ = adequacy_statistic(fit.information, C_J, n_fixed=deficiency)
+    bound = adequacy_bound(n)
+    lin = _undetermined_covariance(fit.covariance, deficiency)
+    jack = _undetermined_covariance(C_J, deficiency)
+    adequate = statistic <= bound
+    note = (
+        None
+        if adequate
+        else (
+            f"the poses scatter {statistic:.1f} times more than the noise model predicts (bound "
+            f"{bound:.2f} at {n} poses): the reported 1-sigma is the jackknife over the poses"
+        )
+    )
+    return Uncertainty(
+        kind="linearised" if adequate else "jackknife",
+        over="poses",
+        n=n,
+        statistic=statistic,
+        bound=bound,
+        linearised_X=lin[0:6, 0:6],
+        linearised_Y=lin[6:12, 6:12],
+        jackknife_X=jack[0:6, 0:6],
+        jackknife_Y=jack[6:12, 6:12],
+        note=note,
     )
 
 

@@ -28,8 +28,12 @@ __all__ = [
     "NoiseSource",
     "Observability",
     "Refinement",
+    "ScaleEstimate",
     "Screening",
+    "Uncertainty",
+    "UncertaintyKind",
     "jsonable",
+    "standard_deviations",
 ]
 
 Array = NDArray[np.float64]
@@ -178,6 +182,94 @@ class CornerRefinement:
         if self.robot_rotation_sigma is not None and self.robot_translation_sigma is not None:
             out["robot_rotation_sigma_deg"] = math.degrees(self.robot_rotation_sigma)
             out["robot_translation_sigma_mm"] = 1e3 * self.robot_translation_sigma
+        return out
+
+
+#: Which covariance a result's 1-sigma figures are (the JSON's ``uncertainty.kind``).
+UncertaintyKind = Literal["linearised", "sandwich", "jackknife", "bootstrap"]
+
+
+def standard_deviations(cov: Array | None) -> tuple[list[float] | None, list[float] | None]:
+    """1-sigma per axis of a (6, 6) tangent covariance: rotation in degrees and translation in
+    millimetres, each None when not given or not determined (a NaN)."""
+    std_rot = std_trans = None
+    if cov is not None:
+        sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+        if np.all(np.isfinite(sd[:3])):
+            std_rot = np.degrees(sd[:3]).tolist()
+        if np.all(np.isfinite(sd[3:])):
+            std_trans = (1e3 * sd[3:]).tolist()
+    return std_rot, std_trans
+
+
+def _sigmas(cov_X: Array | None, cov_Y: Array | None) -> dict[str, Any]:
+    out = {}
+    for name, cov in (("X", cov_X), ("Y", cov_Y)):
+        rot, trans = standard_deviations(cov)
+        out[name] = {"std_rotation_deg": rot, "std_translation_mm": trans}
+    return out
+
+
+@dataclass(frozen=True)
+class Uncertainty:
+    """Which covariance the reported 1-sigma of X and Y is (``kind``), and the model-adequacy
+    test behind the choice (:mod:`handeye.estimation.uncertainty`).
+
+    The test compares the jackknife covariance over the ``n`` views ``over`` (``"poses"`` or
+    ``"images"``), which holds whatever the noise, with the linearised one (the inverse
+    information, right when the noise model is): ``statistic = tr(S C_jack) / p`` over the ``p``
+    determined directions, 1 in expectation when the model holds; the model is ``adequate`` while
+    the statistic is within ``bound``. ``linearised_*`` and ``jackknife_*`` are both kept (6, 6)."""
+
+    kind: UncertaintyKind
+    over: str
+    n: int
+    statistic: float
+    bound: float
+    linearised_X: Array | None = None
+    linearised_Y: Array | None = None
+    jackknife_X: Array | None = None
+    jackknife_Y: Array | None = None
+    note: str | None = None
+
+    @property
+    def adequate(self) -> bool:
+        return bool(self.statistic <= self.bound)
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "kind": self.kind,
+            "adequacy": {
+                "over": self.over,
+                "n": self.n,
+                "statistic": self.statistic,
+                "bound": self.bound,
+                "adequate": self.adequate,
+            },
+            "linearised": _sigmas(self.linearised_X, self.linearised_Y),
+            "jackknife": _sigmas(self.jackknife_X, self.jackknife_Y),
+        }
+        if self.note:
+            out["note"] = self.note
+        return out
+
+
+@dataclass(frozen=True)
+class ScaleEstimate:
+    """The scale of the camera's translations: metres per camera unit, so that ``value`` times
+    a camera (or board) translation is metric; ``std`` its 1-sigma (None when not estimated);
+    ``source`` ``"fixed"`` (held at 1) or ``"estimated"``; ``reason`` why (e.g. the doctor's
+    scale test under ``scale="auto"``)."""
+
+    value: float
+    std: float | None
+    source: Literal["fixed", "estimated"]
+    reason: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"value": self.value, "std": self.std, "source": self.source}
+        if self.reason:
+            out["reason"] = self.reason
         return out
 
 

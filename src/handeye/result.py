@@ -21,8 +21,11 @@ from handeye.records import (
     NoiseLevels,
     Observability,
     Refinement,
+    ScaleEstimate,
     Screening,
+    Uncertainty,
     jsonable,
+    standard_deviations,
 )
 
 __all__ = ["Calibration", "CalibrationResult", "Frames", "standard_deviations"]
@@ -111,6 +114,11 @@ class Calibration:
         The noise levels of the fit (``auto``), else None.
     refinement:
         The maximum-likelihood fit (``auto``), else None.
+    uncertainty:
+        Which covariance ``covariance_X`` and ``covariance_Y`` are and the model-adequacy test
+        (``auto``), else None.
+    scale:
+        The camera translation scale (``auto``), else None (1 by construction).
     """
 
     X: Array
@@ -131,6 +139,8 @@ class Calibration:
     observability: Observability | None = field(default=None, repr=False)
     noise: NoiseLevels | None = field(default=None, repr=False)
     refinement: Refinement | None = field(default=None, repr=False)
+    uncertainty: Uncertainty | None = field(default=None, repr=False)
+    scale: ScaleEstimate | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "warnings", tuple(self.warnings))
@@ -205,9 +215,19 @@ class Calibration:
                 },
             },
             "inliers": self.inliers.tolist(),
+            **self._model_dict(),
             "diagnostics": self.diagnostics,
             "warnings": list(self.warnings),
         }
+
+    def _model_dict(self) -> dict[str, Any]:
+        """The optional top-level keys: ``uncertainty`` and ``scale``."""
+        out: dict[str, Any] = {}
+        if self.uncertainty is not None:
+            out["uncertainty"] = jsonable(self.uncertainty.to_dict())
+        if self.scale is not None:
+            out["scale"] = self.scale.to_dict()
+        return out
 
     def __repr__(self) -> str:
         """One line: setup, method, poses (inliers), residual RMS and the translation of X (mm);
@@ -252,19 +272,6 @@ class Calibration:
         )
         lines.extend(f"  warning: {w}" for w in self.warnings)
         return "\n".join(lines)
-
-
-def standard_deviations(cov: Array | None) -> tuple[list[float] | None, list[float] | None]:
-    """1-sigma per axis of a (6, 6) tangent covariance: rotation in degrees and translation in
-    millimetres, each None when not given or not determined (a NaN)."""
-    std_rot = std_trans = None
-    if cov is not None:
-        sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-        if np.all(np.isfinite(sd[:3])):
-            std_rot = np.degrees(sd[:3]).tolist()
-        if np.all(np.isfinite(sd[3:])):
-            std_trans = (1e3 * sd[3:]).tolist()
-    return std_rot, std_trans
 
 
 def _transform_dict(T: Array, parent: str, child: str, cov: Array | None) -> dict[str, Any]:

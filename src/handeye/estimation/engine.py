@@ -32,6 +32,13 @@ relative decrease of the cost is at most ``tolerance`` or the scaled step is bel
 Covariance. At the optimum the undamped ``S^-1`` (:func:`covariance_of`) is the covariance of the
 global parameters with the local ones marginalised (the Cramer-Rao bound evaluated at the estimate).
 
+Leave one out (:func:`leave_one_out`). Each group of rows ``v`` (a pose, an image) adds
+``S_v = H_gg,v - sum_{i in v} H_gl,i H_ll,i^-1 H_lg,i`` to ``S`` and ``b_v`` to the reduced
+gradient; the fit without it is, to one Gauss-Newton step from the optimum,
+``d_v = -(S - S_v)^-1 (rhs - b_v)`` (the one-step jackknife), and
+``(k - 1) / k sum_v (d_v - mean d)(d_v - mean d)^T`` (:func:`jackknife_covariance`) is the
+jackknife covariance of the global parameters, which holds whether or not the noise model is right.
+
 Noise levels estimated in the loop (variance components): before each step the problem may
 re-estimate the levels that whiten its residuals (:meth:`Problem.update_noise`, using
 :func:`hat_diagonal`); the engine then re-evaluates, and declares convergence only once the levels
@@ -98,7 +105,9 @@ __all__ = [
     "VectorBlock",
     "covariance_of",
     "hat_diagonal",
+    "jackknife_covariance",
     "least_squares",
+    "leave_one_out",
     "normal_equations",
     "retract",
     "solve_reduced",
@@ -522,3 +531,69 @@ def least_squares(
     reduced = normal_equations(lin, it.ev, it.weights, 0.0)
     report = Convergence(iterations, converged, message, it.cost)
     return Solution(it.state, it.ev, it.weights, reduced, report)
+
+
+def _group_contributions(
+    lin: Linearization, solution: Solution, groups: IntArray, k: int
+) -> tuple[Array, Array]:
+    """Each group's share of the reduced normal equations: ``S_v`` (k, g, g) and ``b_v`` (k, g)."""
+    ev, w = solution.evaluation, solution.weights
+    wJg = lin.Jg * w[:, None, None]
+    S_v = _segment_sum(np.swapaxes(wJg, 1, 2) @ lin.Jg, groups, k)
+    b_v = _segment_sum(np.einsum("mki,mk->mi", wJg, ev.rows), groups, k)
+    if lin.Jl is None:
+        return S_v, b_v
+    red = solution.reduced
+    rows = np.arange(len(ev.rows)) if lin.index is None else lin.index
+    local_group = np.full(len(red.bl), -1, dtype=np.int64)
+    local_group[rows] = groups
+    if np.any(local_group[rows] != groups):
+        raise ValueError("a local block's rows must all belong to one group")
+    HglHinv = red.Hgl @ red.Hll_inv  # (n, g, 6)
+    present = local_group >= 0
+    S_loc = HglHinv @ np.swapaxes(red.Hgl, 1, 2)
+    b_loc = np.einsum("ngi,ni->ng", HglHinv, red.bl)
+    np.subtract.at(S_v, local_group[present], S_loc[present])
+    np.subtract.at(b_v, local_group[present], b_loc[present])
+    return S_v, b_v
+
+
+def leave_one_out(
+    problem: Problem,
+    solution: Solution,
+    *,
+    fixed: Array | None = None,
+    groups: IntArray | None = None,
+) -> Array:
+    """One-step leave-one-group-out estimates (module docstring): the steps ``d_v`` (k, g) of the
+    global parameters (in their tangent space, block order) when group ``v`` is left out.
+
+    ``groups`` (m,) numbers the group of each residual row 0..k-1 (default: the row's local block,
+    or one group per row without local blocks); the rows of one local block must share a group.
+    The steps stay in the complement of the ``fixed`` directions and of those without information.
+    """
+    lin = problem.linearize(solution.state, solution.evaluation)
+    m = len(solution.evaluation.rows)
+    if groups is None:
+        groups = np.arange(m, dtype=np.int64) if lin.index is None else lin.index
+    groups = np.asarray(groups, dtype=np.int64)
+    k = int(groups.max()) + 1 if len(groups) else 0
+    S_v, b_v = _group_contributions(lin, solution, groups, k)
+    S, rhs = solution.reduced.S, solution.reduced.rhs
+    _, evecs, keep, scale = _scaled_eigen(S, fixed)
+    U = evecs[:, keep] * scale[:, None]  # theta = U z spans the free, informative directions
+    A = U.T @ S @ U - U.T @ S_v @ U  # (k, p, p): S without group v, in z
+    r = (U.T @ rhs)[None, :] - b_v @ U  # (k, p)
+    try:
+        z = np.linalg.solve(A, -r[:, :, None])[:, :, 0]
+    except np.linalg.LinAlgError:  # a group whose absence leaves a direction undetermined
+        z = np.einsum("kij,kj->ki", np.linalg.pinv(A), -r)
+    return np.asarray(z @ U.T, dtype=np.float64)
+
+
+def jackknife_covariance(steps: Array) -> Array:
+    """The jackknife covariance ``(k - 1) / k sum_v (d_v - mean d)(d_v - mean d)^T`` of the
+    leave-one-out steps (k, g) of :func:`leave_one_out`."""
+    k = len(steps)
+    centred = steps - steps.mean(axis=0)
+    return np.asarray((k - 1) / k * centred.T @ centred, dtype=np.float64)

@@ -47,6 +47,7 @@ from handeye.estimation.engine import (
     State,
     covariance_of,
     least_squares,
+    leave_one_out,
     normal_equations,
     solve_reduced,
 )
@@ -107,6 +108,11 @@ class Fit:
         every direction is determined).
     information_eigenvalues:
         Eigenvalues of the scaled Schur complement, ascending (for diagnostics).
+    information:
+        (12, 12) the undamped Schur complement ``S`` at the optimum.
+    leave_one_out:
+        (n, 12) the one-step change of ``(a, b, c, d)`` when each pose is left out
+        (:func:`~handeye.estimation.engine.leave_one_out`).
     """
 
     X: Array
@@ -122,6 +128,8 @@ class Fit:
     residuals: Residuals12
     null_directions: Array = field(default_factory=lambda: np.zeros((0, 12)))
     information_eigenvalues: Array = field(default_factory=lambda: np.zeros(12))
+    information: Array = field(default_factory=lambda: np.zeros((12, 12)))
+    leave_one_out: Array = field(default_factory=lambda: np.zeros((0, 12)))
 
 
 def _log_rotations(R: Array) -> Array:
@@ -372,6 +380,8 @@ def fit_maximum_likelihood(
         residuals=sol.evaluation.extra,
         null_directions=null,
         information_eigenvalues=evals,
+        information=sol.reduced.S,
+        leave_one_out=leave_one_out(problem, sol, fixed=fixed),
     )
 
 
