@@ -124,8 +124,8 @@ def add_calibration_arguments(p: argparse.ArgumentParser, methods: list[str]) ->
     model.add_argument(
         "--force",
         action="store_true",
-        help="poses from files or a bag: return a failed fit (residuals beyond any plausible "
-        "noise) with a warning, instead of failing with exit 1",
+        help="return a failed fit (residuals beyond any plausible noise; from images, corners "
+        "through the chain many times their PnP error) with a warning, instead of exit 1",
     )
     model.add_argument(
         "--seed", type=nonnegative_int, default=0, help="seed of the robust start (default 0)"
@@ -180,10 +180,9 @@ def add_image_arguments(p: argparse.ArgumentParser) -> None:
     images.add_argument(
         "--robot-noise",
         choices=("fixed", "estimated", "auto"),
-        default="fixed",
-        help="robot poses in the corner refinement: held exact (default; best on real arms, "
-        "whose error is mostly systematic), noisy measurements with estimated levels, or auto: "
-        "the model (and intrinsics refined or not) that best predicts held-out images",
+        default="auto",
+        help="robot poses in the corner refinement: held exact, noisy measurements with "
+        "estimated levels, or auto (default): the one that predicts held-out images best",
     )
     images.add_argument(
         "--workers", type=positive_int, metavar="N", help="detection threads (default one per CPU)"
@@ -312,8 +311,10 @@ def run_images(args: argparse.Namespace, exports: Any, noise: Any, frames: Any) 
             setup=args.setup,
             refine_intrinsics=args.refine_intrinsics,
             robot_noise=args.robot_noise,
+            scale=args.scale or "auto",
             loss=args.loss,
             method=args.method,
+            force=args.force,
             frames=frames,
             noise=noise,
             strict=args.strict,
@@ -324,6 +325,11 @@ def run_images(args: argparse.Namespace, exports: Any, noise: Any, frames: Any) 
         )
     except ConventionError as exc:  # the same findings, in the command line's words
         raise convention_error(exc.findings, cli=True) from None
+    except CalibrationFailedError as exc:  # a failed fit is a failed calibration: exit 1
+        if args.debug:
+            raise
+        print(f"handeye: error: {failed_fit_message(exc.reasons, cli=True)}", file=sys.stderr)
+        return 1
     finally:
         stages.close()
     result = calibration.to_dict()

@@ -35,7 +35,9 @@ calibration.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -48,6 +50,7 @@ from handeye.estimation.engine import (
     Evaluation,
     Linearization,
     RobustLoss,
+    ScalarBlock,
     SE3Block,
     Solution,
     State,
@@ -55,6 +58,7 @@ from handeye.estimation.engine import (
     covariance_of,
     hat_diagonal,
     least_squares,
+    leave_one_out,
     normal_equations,
 )
 from handeye.estimation.likelihood import chain_derivatives, chain_prediction, robot_jacobian
@@ -62,7 +66,16 @@ from handeye.estimation.model import Loss
 from handeye.geometry import rotvec_from_matrix, skew
 from handeye.geometry.camera import intrinsic_vector, project_with_jacobians, split_intrinsics
 
-__all__ = ["Corners", "ReprojectionFit", "chain_reprojection", "refine_reprojection"]
+__all__ = [
+    "Corners",
+    "HeldOutImages",
+    "ReprojectionFit",
+    "chain_reprojection",
+    "leave_one_image_out",
+    "pose_reprojection",
+    "refine_reprojection",
+    "scaled",
+]
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -165,6 +178,11 @@ class ReprojectionFit:
         (m,) robust-loss weights of the corners.
     iterations, converged, message:
         Convergence report.
+    scale, scale_estimated:
+        The board scale ``s`` (object points times ``s`` are metric; 1 unless estimated) and
+        whether it was estimated (its variance is then the last entry of ``covariance``).
+    problem, solution:
+        The engine problem and its optimum (for :func:`leave_one_image_out`).
     """
 
     X: Array
@@ -184,15 +202,28 @@ class ReprojectionFit:
     message: str
     noise_source: str = "estimated"
     robot_model: str = "fixed"
+    scale: float = 1.0
+    scale_estimated: bool = False
+    problem: CornerProblem | None = field(default=None, repr=False)
+    solution: Solution | None = field(default=None, repr=False)
+
+    @property
+    def scale_std(self) -> float | None:
+        """1-sigma of the board scale (linearised), None when held at 1."""
+        if not self.scale_estimated:
+            return None
+        return float(np.sqrt(max(self.covariance[-1, -1], 0.0)))
 
 
 class CornerProblem:
-    """The corner model as an engine problem: global blocks X, Y (left SE(3)) and, with
-    ``refine_intrinsics``, the intrinsic vector ``(fx, fy, cx, cy, *dist)`` (natural sizes 1 px
-    and 0.01 for the stopping rule); local blocks the true gripper poses when the robot is
-    adjusted, with the robot measurements as priors; one row of 2 whitened pixels per corner. The
-    noise levels ``sigma`` (pixels, robot rotation, robot translation) whiten the residuals and
-    are re-estimated by variance components when asked (:meth:`update_noise`)."""
+    """The corner model as an engine problem: global blocks X, Y (left SE(3)), with
+    ``refine_intrinsics`` the intrinsic vector ``(fx, fy, cx, cy, *dist)`` (natural sizes 1 px
+    and 0.01 for the stopping rule) and with ``estimate_scale`` the board scale ``s`` (a
+    :class:`~handeye.estimation.engine.ScalarBlock`: the object points are ``s o_k``, which is
+    the camera's translations times ``s``); local blocks the true gripper poses when the robot
+    is adjusted, with the robot measurements as priors; one row of 2 whitened pixels per corner.
+    The noise levels ``sigma`` (pixels, robot rotation, robot translation) whiten the residuals
+    and are re-estimated by variance components when asked (:meth:`update_noise`)."""
 
     def __init__(
         self,
@@ -205,28 +236,43 @@ class CornerProblem:
         loss: RobustLoss,
         sigma: Array,
         estimate: tuple[bool, bool],
+        estimate_scale: bool = False,
     ) -> None:
         self.Gt, self.corners, self.setup = Gt, corners, setup
         self.adjust_robot, self.loss, self.sigma = adjust_robot, loss, sigma
         self.estimate_pixels, self.estimate_robot = estimate
         self.theta = theta  # the intrinsics (the start when refined)
+        self.refine_intrinsics, self.estimate_scale = refine_intrinsics, estimate_scale
         intrinsics = VectorBlock(np.array([1.0] * 4 + [0.01] * (len(theta) - 4)))
         self.blocks: tuple[Block, ...] = (SE3Block(), SE3Block())
         if refine_intrinsics:
             self.blocks = (*self.blocks, intrinsics)
+        if estimate_scale:
+            self.blocks = (*self.blocks, ScalarBlock(1e-3))
 
-    def _camera(self, state: State) -> tuple[Array, Array, Array]:
-        """The predicted camera poses (n, 4, 4) and the intrinsics ``K``, ``dist``."""
+    def values(self, state: State) -> tuple[Array, Array, Array, Array, float]:
+        """X, Y, the camera matrix, the distortion and the board scale of a state."""
         X, Y, *rest = state.globals
-        K, dist = split_intrinsics(rest[0] if rest else self.theta)
-        return chain_prediction(state.local, X, Y, self.setup), K, dist
+        theta = rest[0] if self.refine_intrinsics else self.theta
+        scale = float(rest[-1]) if self.estimate_scale else 1.0
+        K, dist = split_intrinsics(theta)
+        return X, Y, K, dist, scale
+
+    def _camera(self, state: State) -> tuple[Array, Array, Array, Corners]:
+        """The predicted camera poses (n, 4, 4), the intrinsics ``K``, ``dist`` and the corners
+        with their object points scaled."""
+        X, Y, K, dist, scale = self.values(state)
+        corners = self.corners
+        if self.estimate_scale:
+            corners = Corners(corners.image, scale * corners.object_points, corners.image_points)
+        return chain_prediction(state.local, X, Y, self.setup), K, dist, corners
 
     def evaluate(self, state: State) -> Evaluation:
         """Whitened corner rows (m, 2), robot priors (n, 6) when adjusted, and the robot rotation
         residuals (n, 3) as ``extra``."""
-        P, K, dist = self._camera(state)
-        uv = _project(P, self.corners, K, dist)[0]
-        rc = (self.corners.image_points - uv) / self.sigma[0]
+        P, K, dist, corners = self._camera(state)
+        uv = _project(P, corners, K, dist)[0]
+        rc = (corners.image_points - uv) / self.sigma[0]
         G, sig = state.local, self.sigma
         rot = rotvec_from_matrix(np.swapaxes(G[:, :3, :3], -1, -2) @ self.Gt[:, :3, :3])
         rr = np.concatenate([rot / sig[1], (self.Gt[:, :3, 3] - G[:, :3, 3]) / sig[2]], axis=1)
@@ -234,16 +280,19 @@ class CornerProblem:
 
     def linearize(self, state: State, evaluation: Evaluation) -> Linearization:
         """Whitened corner Jacobians, global (m, 2, g) and local (m, 2, 6), and the robot's."""
-        P, K, dist = self._camera(state)
+        P, K, dist, corners = self._camera(state)
         X, Y = state.globals[0], state.globals[1]
-        _, Jp, Ji, _ = _project(P, self.corners, K, dist)
+        _, Jp, Ji, _ = _project(P, corners, K, dist)
         d = chain_derivatives(state.local, X, Y, self.setup)
-        img, sig = self.corners.image, self.sigma
+        img, sig = corners.image, self.sigma
         # dp = -R_P [o]x rho + dt  (the rotation of P perturbed on the right)
-        RPo = -P[img, :3, :3] @ skew(self.corners.object_points)  # (m, 3, 3)
+        RPo = -P[img, :3, :3] @ skew(corners.object_points)  # (m, 3, 3)
         Jg = -(Jp @ (RPo @ d.drho_g[img] + d.dtp_g[img])) / sig[0]
-        if len(self.blocks) > 2:
+        if self.refine_intrinsics:
             Jg = np.concatenate([Jg, -Ji / sig[0]], axis=2)
+        if self.estimate_scale:  # dp/ds = R_P o (the unscaled object point)
+            Ro = np.einsum("mij,mj->mi", P[img, :3, :3], self.corners.object_points)
+            Jg = np.concatenate([Jg, -(Jp @ Ro[:, :, None]) / sig[0]], axis=2)
         if not self.adjust_robot:
             return Linearization(Jg)
         Jl = -(Jp @ (RPo @ d.drho_l[img] + d.dtp_l[img])) / sig[0]
@@ -257,6 +306,8 @@ class CornerProblem:
         pixels with a robust loss); adopted when a log level moves by more than NOISE_ADOPT."""
         if not (self.estimate_pixels or self.estimate_robot):
             return 0.0
+        if not self.adjust_robot:  # no priors: the redundancy is 2 m less the global parameters
+            return self._update_pixels(evaluation, linearization, weights)
         reduced = normal_equations(linearization, evaluation, weights, 0.0)
         hc, hr = hat_diagonal(linearization, weights, reduced)
         rc, rr, sig = evaluation.rows, evaluation.prior, self.sigma
@@ -268,6 +319,23 @@ class CornerProblem:
         change = float(np.max(np.abs(np.log(new / sig))))
         if change > NOISE_ADOPT:
             self.sigma = new
+        return change
+
+    def _update_pixels(
+        self, evaluation: Evaluation, linearization: Linearization, weights: Array
+    ) -> float:
+        """The pixel level alone, the robot held exact: ``sum w r^2 / (2 m - g)`` (the leverages
+        sum to the g global parameters), or the robust scale with a robust loss."""
+        rc, sig = evaluation.rows, self.sigma
+        if self.loss.kind != "none":
+            new = sig[0] * 1.4826 * float(np.median(np.abs(rc)))
+        else:
+            redundancy = max(rc.size - linearization.Jg.shape[2], 1)
+            new = sig[0] * math.sqrt(float(np.sum(weights[:, None] * rc * rc)) / redundancy)
+        new = max(new, NOISE_FLOOR)
+        change = abs(math.log(new / sig[0]))
+        if change > NOISE_ADOPT:
+            self.sigma = np.array([new, sig[1], sig[2]])
         return change
 
 
@@ -299,10 +367,12 @@ def refine_reprojection(
     pixel_sigma: float | None = None,
     robot_noise: tuple[float, float] | str = "fixed",
     refine_intrinsics: bool = False,
+    estimate_scale: bool = False,
     loss: Loss = "none",
     loss_scale: float = 3.0,
     max_iterations: int = 50,
     tolerance: float = 1e-10,
+    warm: ReprojectionFit | None = None,
 ) -> ReprojectionFit:
     """Refine X and Y (and the intrinsics) on the corners' reprojection error through the chain.
 
@@ -323,17 +393,20 @@ def refine_reprojection(
     robot_noise:
         How to treat the robot poses: ``"fixed"`` (default: exact, the floor fit of Koide and
         Menegatti), ``"estimated"`` (noisy measurements, levels by variance components) or
-        ``(rotation rad, translation m)`` (noisy measurements with these levels). On real arms the
-        robot's error is mostly systematic (kinematic), and holding the robot fixed predicts new
-        views best: on the kuka_2 data, the corner error of held-out views through the chain is
-        1.26 px fixed against 1.86 px estimated (leave one out).
+        ``(rotation rad, translation m)`` (noisy measurements with these levels).
     refine_intrinsics:
         Also refine ``(fx, fy, cx, cy, *dist)``.
+    estimate_scale:
+        Also estimate the board scale ``s`` (object points ``s o_k``; equivalently the camera's
+        translations times ``s``): a printed board or a square size a few percent off.
     loss, loss_scale:
         Robust loss on each corner's whitened error (``"none"``, ``"huber"``, ``"cauchy"``) and its
         threshold in standard deviations.
     max_iterations, tolerance:
         Levenberg-Marquardt stopping rules.
+    warm:
+        A fit of the same data (another model) to start from: its X, Y, intrinsics, scale, true
+        gripper poses (when the robot is adjusted) and noise levels replace the starting values.
     """
     robust = RobustLoss(loss, loss_scale, 12.0)  # the pose's threshold, k^2 = 12 scale^2
     if len(corners) == 0:
@@ -345,21 +418,30 @@ def refine_reprojection(
             f"got {robot_noise!r}"
         )
     given = None if isinstance(robot_noise, str) else tuple(float(v) for v in robot_noise)
-    theta0 = intrinsic_vector(K, dist)
+    theta0 = intrinsic_vector(K, dist) if warm is None else intrinsic_vector(warm.K, warm.dist)
     sigma = np.array([pixel_sigma or 1.0, given[0] if given else 1e-4, given[1] if given else 1e-4])
+    if warm is not None and warm.robot_model != "fixed" and given is None:
+        sigma[1:] = warm.robot_rotation_sigma, warm.robot_translation_sigma
+    adjust = robot_noise != "fixed"
     problem = CornerProblem(
         Gt,
         corners,
         setup,
         theta0,
         refine_intrinsics,
-        robot_noise != "fixed",
+        adjust,
         robust,
         sigma,
         (pixel_sigma is None, robot_noise == "estimated"),
+        estimate_scale,
     )
-    X, Y = np.array(X0, dtype=np.float64), np.array(Y0, dtype=np.float64)
-    start = State((X, Y, theta0) if refine_intrinsics else (X, Y), Gt.copy())
+    X = np.array(X0 if warm is None else warm.X, dtype=np.float64)
+    Y = np.array(Y0 if warm is None else warm.Y, dtype=np.float64)
+    values: tuple[Any, ...] = (X, Y, theta0) if refine_intrinsics else (X, Y)
+    if estimate_scale:
+        values = (*values, warm.scale if warm is not None else 1.0)
+    G0 = warm.G if warm is not None and adjust and warm.robot_model != "fixed" else Gt
+    start = State(values, G0.copy())
     if pixel_sigma is None:  # start from a robust scale of the corner errors at the initial values
         rc0 = problem.evaluate(start).rows * sigma[0]
         problem.sigma[0] = max(1.4826 * float(np.median(np.abs(rc0))), NOISE_FLOOR)
@@ -378,9 +460,10 @@ def _result(
     robot_noise: tuple[float, float] | str,
 ) -> ReprojectionFit:
     """The fit record at the engine's optimum (the chain error with the measured robot poses)."""
-    X, Y, *rest = sol.state.globals
-    K_fit, dist_fit = split_intrinsics(rest[0] if rest else problem.theta)
-    err, per_image = chain_reprojection(Gt, corners, K_fit, dist_fit, X, Y, setup=setup)
+    X, Y, K_fit, dist_fit, scale = problem.values(sol.state)
+    err, per_image = chain_reprojection(
+        Gt, scaled(corners, scale), K_fit, dist_fit, X, Y, setup=setup
+    )
     estimated = problem.estimate_pixels or problem.estimate_robot
     sig = problem.sigma
     return ReprojectionFit(
@@ -401,4 +484,75 @@ def _result(
         message=sol.report.message,
         noise_source="estimated" if estimated else "given",
         robot_model=robot_noise if isinstance(robot_noise, str) else "given",
+        scale=scale,
+        scale_estimated=problem.estimate_scale,
+        problem=problem,
+        solution=sol,
     )
+
+
+def scaled(corners: Corners, scale: float) -> Corners:
+    """The corners with their object points times ``scale`` (themselves at 1)."""
+    if scale == 1.0:
+        return corners
+    return Corners(corners.image, scale * corners.object_points, corners.image_points)
+
+
+def pose_reprojection(
+    T_cam_target: Array, corners: Corners, K: npt.ArrayLike, dist: npt.ArrayLike
+) -> Array:
+    """Corner errors (m, 2) in pixels under each image's own pose ``T_cam_target`` (n, 4, 4)
+    (PnP's), the measure the chain's errors are held against."""
+    return corners.image_points - _project(np.asarray(T_cam_target), corners, K, dist)[0]
+
+
+@dataclass(frozen=True)
+class HeldOutImages:
+    r"""Leave one image out, to one Gauss-Newton step from the optimum
+    (:func:`~handeye.estimation.engine.leave_one_out` with the corners' image as the group).
+
+    ``steps`` (n, g): the change of the global parameters when image v is left out;
+    ``squared_px`` (n,): the sum of the squared errors (pixels^2) of image v's corners predicted
+    through the chain with its MEASURED robot pose by the fit without it (the prediction
+    linearised, ``e_v = r_v + J_v d_v``); ``counts`` (n,): its corners."""
+
+    steps: Array
+    squared_px: Array
+    counts: IntArray
+
+    @property
+    def rms_px(self) -> float:
+        """The held-out corner RMS over all images (pixels)."""
+        return math.sqrt(float(np.sum(self.squared_px)) / max(int(np.sum(self.counts)), 1))
+
+
+def leave_one_image_out(fit: ReprojectionFit) -> HeldOutImages:
+    """The one-step leave-one-image-out changes and held-out errors of a fit
+    (:class:`HeldOutImages`); O(n) batched solves, no refit."""
+    problem, sol = fit.problem, fit.solution
+    if problem is None or sol is None:
+        raise ValueError("the fit keeps no problem to leave images out of")
+    corners = problem.corners
+    steps = leave_one_out(problem, sol, groups=corners.image)
+    measured = CornerProblem(
+        problem.Gt,
+        corners,
+        problem.setup,
+        problem.theta,
+        problem.refine_intrinsics,
+        False,
+        RobustLoss(),
+        problem.sigma.copy(),
+        (False, False),
+        problem.estimate_scale,
+    )
+    state = State(sol.state.globals, problem.Gt)
+    ev = measured.evaluate(state)
+    lin = measured.linearize(state, ev)
+    rows = ev.rows + np.einsum("mkg,mg->mk", lin.Jg, steps[corners.image])
+    err = rows * problem.sigma[0]
+    n = len(problem.Gt)
+    squared = np.asarray(
+        np.bincount(corners.image, weights=np.sum(err * err, axis=1), minlength=n), dtype=float
+    )
+    return HeldOutImages(steps, squared, np.bincount(corners.image, minlength=n).astype(np.int64))

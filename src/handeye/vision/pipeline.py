@@ -63,31 +63,48 @@ import numpy.typing as npt
 from numpy.typing import NDArray
 
 from handeye import solvers
-from handeye.calibration import FEW_POSES_WARNING, calibrate_auto, calibrate_poses
+from handeye.calibration import (
+    FEW_POSES_WARNING,
+    calibrate_auto,
+    calibrate_poses,
+    failed_fit_message,
+)
 from handeye.diagnostics.doctor import apply_fixes
 from handeye.diagnostics.quality import pose_residuals, predicted_camera_poses
-from handeye.errors import InputError
+from handeye.errors import CalibrationFailedError, InputError
 from handeye.estimation.model import Loss, NoiseModel, check_loss
 from handeye.estimation.reprojection import (
     Corners,
     ReprojectionFit,
     chain_reprojection,
     refine_reprojection,
+    scaled,
 )
 from handeye.motions import Pairing
 from handeye.poses import Poses, check_setup
+from handeye.records import ScaleEstimate, Uncertainty
 from handeye.result import Calibration, Frames
 from handeye.validation import check_transforms
 from handeye.vision.boards import AutoChessboard, Board, parse_board
 from handeye.vision.detection import Detection, detect_board, list_images, resolve_board
 from handeye.vision.imagefile import ImageLimits
 from handeye.vision.intrinsics import Intrinsics, calibrate_intrinsics, read_intrinsics
+from handeye.vision.models import (
+    FAILED_PX,
+    FAILED_RATIO,
+    candidates,
+    choose_model,
+    corner_adequacy,
+    image_uncertainty,
+)
 from handeye.vision.plausibility import check_board_spec, spec_hint, visible_chessboard
 from handeye.vision.pnp import PoseCandidate, pose_candidates, refine_pose, reorder_corners
 from handeye.vision.result import (
     CameraRecord,
+    CornerAdequacy,
     ImageCalibration,
     ImageRecord,
+    ModelChoice,
     SelectionSummary,
     corner_fit,
     corner_refinement,
@@ -292,9 +309,11 @@ def calibrate_from_images(
     intrinsics: Intrinsics | str | os.PathLike[str] | None = None,
     setup: str = "eye-in-hand",
     refine_intrinsics: bool | None = None,
-    robot_noise: tuple[float, float] | str = "fixed",
+    robot_noise: tuple[float, float] | str = "auto",
+    scale: str = "auto",
     loss: Loss = "none",
     method: str = "auto",
+    force: bool = False,
     cache_dir: str | os.PathLike[str] | None = None,
     workers: int | None = None,
     frames: Frames | None = None,
@@ -321,14 +340,17 @@ def calibrate_from_images(
     refine_intrinsics:
         Estimate the intrinsics jointly with X and Y in the refinement; None (default): when
         they were calibrated from these images.
-    robot_noise, loss:
-        Of the refinement (:func:`~handeye.estimation.reprojection.refine_reprojection`): hold the
-        robot ``"fixed"`` (default: on real arms its error is mostly systematic, and this predicts
-        new views best), ``"estimated"``, ``(rotation rad, translation m)``, or ``"auto"``: the
-        robot model (and, with ``refine_intrinsics=None`` and intrinsics from these images,
-        whether to refine them) of the lowest :func:`held_out_rms` over ``CV_FOLDS`` folds (with
-        at least 6 images; else ``"fixed"``); robust loss ``"none"``, ``"huber"`` or
-        ``"cauchy"`` on the corners.
+    robot_noise, scale, loss:
+        The corner model of the refinement
+        (:func:`~handeye.estimation.reprojection.refine_reprojection`): the robot ``"fixed"``
+        (held exact), ``"estimated"`` (noisy measurements, levels estimated jointly),
+        ``(rotation rad, translation m)`` or ``"auto"`` (default); the board scale (object points
+        times ``s``, equivalently the camera's translations) ``"fixed"`` at 1, ``"estimate"`` or
+        ``"auto"`` (default). Each ``"auto"`` (and ``refine_intrinsics=None`` with intrinsics
+        from these images) adds its choices to the candidates, of which the one that predicts
+        held-out images best, by the one-standard-error rule, is fitted
+        (:mod:`handeye.vision.models`; with at least 6 images, else the simplest). Robust loss
+        ``"none"``, ``"huber"`` or ``"cauchy"`` on the corners.
     method:
         ``"auto"`` (the pipeline above) or a closed-form name: that solver on the chosen PnP
         poses with no refinement, for comparison with peers.
@@ -344,6 +366,9 @@ def calibrate_from_images(
     progress:
         ``progress(stage, detail)`` called as each stage starts (:data:`STAGES`, e.g.
         ``("intrinsics", "from 28 images")``); the library itself prints nothing.
+    force:
+        Return a failed fit (corners through the chain beyond any plausible error, many times
+        their PnP error) with a warning instead of raising CalibrationFailedError.
     calibrate_options:
         The options of :func:`handeye.calibrate` for the pose-based start: ``noise``,
         ``strict``, ``fix_conventions`` (robot-side fixes are then used throughout), ``seed``
@@ -357,10 +382,15 @@ def calibrate_from_images(
     ------
     InputError
         For unequal numbers of images and robot poses, no images, a board found in no image or
-        in fewer than 3, bad robot poses or intrinsics.
+        in fewer than 3, bad robot poses or intrinsics, an unknown ``scale``.
+    CalibrationFailedError
+        When the corners through the chain are many times what their PnP poses leave
+        (:data:`handeye.vision.models.FAILED_RATIO`), unless ``force``.
     """
     G_all = _robot_poses(T_base_gripper, method)
     loss = check_loss(loss)
+    if scale not in ("fixed", "estimate", "auto"):
+        raise InputError(f"scale must be 'fixed', 'estimate' or 'auto'; got {scale!r}")
     report = progress or _silent
     detections, board, where = _detections(
         images, board, (workers, cache_dir, image_limits), len(G_all), report
@@ -382,29 +412,28 @@ def calibrate_from_images(
     # the pose-level covariance is not the result's when the corners refine it
     warnings = [w for w in start.warnings if not (method == "auto" and FEW_POSES_WARNING in w)]
     report("refinement", _refinement_detail(method, robot_noise, len(final_used)))
-    robot_noise, refine_intrinsics, selection_table = _refinement_model(
-        method, robot_noise, refine_intrinsics, source, (G, corners, camera, start, setup, loss)
-    )
     if method == "auto":
         solved = _refine(
             (G, T, corners, camera, start, setup),
             (board, ordered, final_used),
-            robot_noise=robot_noise,
-            refine_intrinsics=refine_intrinsics,
-            loss=loss,
+            model=(robot_noise, refine_intrinsics, scale, source, loss),
+            force=force,
         )
     else:
         solved = _closed_form(G, T, camera, setup, method, frames, calibrate_options)
-        refine_intrinsics = False
     X, Y, T, final, fit = solved.X, solved.Y, solved.T, solved.camera, solved.fit
     covariance_X, covariance_Y, method = solved.covariance_X, solved.covariance_Y, solved.method
     warnings.extend(solved.warnings)
-    err, per_image = chain_reprojection(G, corners, final.K, final.dist, X, Y, setup=setup)
+    s_board = fit.scale if fit is not None else 1.0
+    err, per_image = chain_reprojection(
+        G, scaled(corners, s_board), final.K, final.dist, X, Y, setup=setup
+    )
     choices = _choices(used, candidates, chosen, selection)
     chain_rms = dict(zip(final_used, per_image, strict=True))
-    model = (final, X, Y, setup, board)
+    model = (final, X, Y, setup, board, s_board)
     records = _records(detections, G_all, reasons, choices, ordered, chain_rms, model)
     _warn_not_used(warnings, records, n)
+    refined = solved.refine_intrinsics
     return ImageCalibration(
         calibration=replace(
             start,
@@ -420,19 +449,25 @@ def calibrate_from_images(
             covariance_Y=covariance_Y,
             T_base_gripper=G,
             T_cam_target=T,
+            uncertainty=solved.uncertainty if method == "auto" else None,
+            scale=solved.scale,
         ),
-        camera=CameraRecord(
-            final, camera, "given" if source == "given" else "calibrated", bool(refine_intrinsics)
-        ),
+        camera=CameraRecord(final, camera, "given" if source == "given" else "calibrated", refined),
         board=board.spec,
         images=tuple(records),
         reprojection_rms_px=float(np.sqrt(np.mean(np.sum(err * err, axis=1)))),
         selection=SelectionSummary.of(selection.congruence_deg, selection.distance_m),
         corner_refinement=corner_refinement(
-            fit, robot_noise, loss, bool(refine_intrinsics), selection_table
+            fit,
+            robot_noise,
+            loss,
+            refined,
+            dict(solved.choice.held_out_rms_px) if solved.choice is not None else {},
         ),
         corner_fit=corner_fit(fit, loss, (G, corners, setup)),
         fit=fit,
+        adequacy=solved.adequacy,
+        model_choice=solved.choice,
     )
 
 
@@ -443,8 +478,7 @@ def _silent(stage: str, detail: str) -> None:
 def _refinement_detail(method: str, robot_noise: tuple[float, float] | str, n: int) -> str:
     if method != "auto":
         return f"none: the closed form {method} on {n} images"
-    choice = ", the robot model chosen on held-out images" if robot_noise == "auto" else ""
-    return f"on the corners of {n} images through the robot chain{choice}"
+    return f"on the corners of {n} images through the robot chain"
 
 
 class _Solved(NamedTuple):
@@ -459,6 +493,11 @@ class _Solved(NamedTuple):
     covariance_Y: Array | None
     method: str
     warnings: list[str]
+    refine_intrinsics: bool = False
+    adequacy: CornerAdequacy | None = None
+    uncertainty: Uncertainty | None = None
+    choice: ModelChoice | None = None
+    scale: ScaleEstimate | None = None
 
 
 def _select(
@@ -573,54 +612,27 @@ def _consistency(
     return replace(selection, distance_m=candidate_distances(selection.poses(candidates), P, board))
 
 
-def _refinement_model(
-    method: str,
-    robot_noise: tuple[float, float] | str,
-    refine_intrinsics: bool | None,
-    source: str,
-    data: tuple[Array, Corners, Intrinsics, Calibration, str, Loss],
-) -> tuple[tuple[float, float] | str, bool, dict[str, float]]:
-    """The refinement's robot model and whether it refines the intrinsics: as asked, chosen by
-    cross-validation for ``robot_noise="auto"`` (:func:`_choose_model`, with the table of
-    held-out RMS), and by default refined when calibrated from these images."""
-    table: dict[str, float] = {}
-    if robot_noise == "auto" and method == "auto":
-        G, corners, camera, start, setup, loss = data
-        robot_noise, refine_intrinsics, table = _choose_model(
-            G, corners, camera, start, setup, loss, refine_intrinsics, source
-        )
-    if refine_intrinsics is None:
-        refine_intrinsics = source == "calibrated"
-    return robot_noise, refine_intrinsics, table
-
-
 def _refine(
     data: tuple[Array, Array, Corners, Intrinsics, Calibration, str],
     views: tuple[Board, dict[int, Detection], list[int]],
     *,
-    robot_noise: tuple[float, float] | str,
-    refine_intrinsics: bool,
-    loss: Loss,
+    model: tuple[tuple[float, float] | str, bool | None, str, str, Loss],
+    force: bool,
 ) -> _Solved:
-    """Step 7: X, Y (and the intrinsics) refined on the corners through the robot chain from
-    the start (:func:`~handeye.estimation.reprojection.refine_reprojection`); with the
-    intrinsics refined, the camera poses re-solved under them (so the pose residuals are those
-    of the camera in the result); the covariance of X and Y the refinement's."""
+    """Step 7: the corner model chosen by held-out images and X, Y (with the intrinsics and
+    the board scale it frees) refined on the corners through the robot chain from the start
+    (:func:`~handeye.vision.models.choose_model`); with the intrinsics refined, the camera poses
+    re-solved under them (so the pose residuals are those of the camera in the result), and
+    their translations times the board scale; the model's adequacy, the uncertainty (linearised
+    while adequate, else the jackknife over images) and the failed-fit check."""
     G, T, corners, camera, start, setup = data
-    fit = refine_reprojection(
-        G,
-        corners,
-        camera.K,
-        camera.dist,
-        start.X,
-        start.Y,
-        setup=setup,
-        robot_noise=robot_noise,
-        refine_intrinsics=refine_intrinsics,
-        loss=loss,
+    robot_noise, refine_intrinsics, scale, source, loss = model
+    cands = candidates(robot_noise, refine_intrinsics, scale, source)
+    fit, held, chosen, choice = choose_model(
+        cands, robot_noise, (G, corners, camera.K, camera.dist, start.X, start.Y, setup, loss)
     )
     final = camera
-    if refine_intrinsics:  # the calibration's figures belong to the camera before
+    if chosen.refine_intrinsics:  # the calibration's figures belong to the camera before
         final = replace(camera, K=fit.K, dist=fit.dist, rms=None, per_image_rms=None, std=None)
         board, ordered, kept = views
         T = np.stack(
@@ -635,11 +647,93 @@ def _refine(
                 for k, i in enumerate(kept)
             ]
         )
-    covariance_X, covariance_Y = _covariances(fit, start)
+    adequacy = corner_adequacy(fit, T, corners, final.K, final.dist)
+    uncertainty, covariance = image_uncertainty(fit, held, adequacy)
+    covariance_X, covariance_Y = _covariances(covariance, start)
+    warnings = _model_warnings(fit, adequacy, uncertainty, force)
+    if fit.scale != 1.0:
+        T = T.copy()
+        T[:, :3, 3] *= fit.scale
+    return _Solved(
+        fit.X,
+        fit.Y,
+        T,
+        final,
+        fit,
+        covariance_X,
+        covariance_Y,
+        "auto",
+        warnings,
+        chosen.refine_intrinsics,
+        adequacy,
+        uncertainty,
+        choice,
+        _scale_record(fit, scale, choice),
+    )
+
+
+def _scale_record(
+    fit: ReprojectionFit, scale: str, choice: ModelChoice | None
+) -> ScaleEstimate | None:
+    """The board scale of the result (None with ``scale="fixed"``)."""
+    if scale == "fixed":
+        return None
+    if fit.scale_estimated:
+        reason = (
+            "scale='estimate'"
+            if scale == "estimate"
+            else "it predicts the held-out images better (model_selection)"
+        )
+        return ScaleEstimate(fit.scale, fit.scale_std, "estimated", reason)
+    reason = "held at 1: estimating it does not predict the held-out images better"
+    if choice is None:
+        reason = "held at 1: too few images to choose the model by held-out images"
+    return ScaleEstimate(1.0, None, "fixed", reason)
+
+
+def _model_warnings(
+    fit: ReprojectionFit, adequacy: CornerAdequacy, uncertainty: Uncertainty, force: bool
+) -> list[str]:
+    """The refinement's warnings: not converged, the model does not fit (naming the figure),
+    the uncertainty moved to the jackknife; a failed fit raises unless ``force``."""
     warnings = []
     if not fit.converged:
         warnings.append(f"the refinement on the corners did not converge: {fit.message}")
-    return _Solved(fit.X, fit.Y, T, final, fit, covariance_X, covariance_Y, "auto", warnings)
+    reasons = _failure(adequacy)
+    if reasons:
+        if not force:
+            raise CalibrationFailedError(
+                failed_fit_message(reasons),
+                reasons=reasons,
+                figures={"chain_rms_px": adequacy.chain_rms_px, "pnp_rms_px": adequacy.pnp_rms_px},
+            )
+        warnings.append(
+            "the fit failed (forced): " + "; ".join(reasons) + ". Do not use this result."
+        )
+    elif not adequacy.adequate:
+        warnings.append(
+            f"the corner model does not fit: the corners through the robot chain scatter "
+            f"{adequacy.chain_sigma_px:.3g} px (1 sigma) where the model predicts "
+            f"{adequacy.predicted_sigma_px:.3g} px from their PnP fit (ratio {adequacy.ratio:.1f}, "
+            f"bound {adequacy.bound:g}): the robot or the camera has an error the model lacks"
+        )
+    if uncertainty.kind == "jackknife" and uncertainty.note:
+        warnings.append(uncertainty.note)
+    return warnings
+
+
+def _failure(adequacy: CornerAdequacy) -> list[str]:
+    """Why the fit failed (none when it did not): the corners through the chain beyond
+    :data:`~handeye.vision.models.FAILED_RATIO` times what the model predicts and beyond
+    :data:`~handeye.vision.models.FAILED_PX` pixels RMS."""
+    if adequacy.ratio <= FAILED_RATIO or adequacy.chain_rms_px <= FAILED_PX:
+        return []
+    return [
+        f"the corners through the robot chain are {adequacy.chain_rms_px:.3g} px RMS, "
+        f"{adequacy.ratio:.0f} times what their own PnP poses leave ({adequacy.pnp_rms_px:.3g} px "
+        f"RMS; the bound is {FAILED_RATIO:g} times): no robot or camera error explains it "
+        "(images paired with the wrong robot poses, or robot poses of another frame?)"
+    ]
 
 
 def _closed_form(
@@ -747,51 +841,11 @@ def held_out_rms(
     return math.sqrt(squared / count)
 
 
-def _choose_model(
-    G: Array,
-    corners: Corners,
-    camera: Intrinsics,
-    start: Calibration,
-    setup: str,
-    loss: Loss,
-    refine_intrinsics: bool | None,
-    source: str,
-) -> tuple[str, bool | None, dict[str, float]]:
-    """``robot_noise="auto"``: the robot model (fixed or estimated) and, when not given and the
-    intrinsics come from these images, whether to refine them: the choice of the lowest
-    :func:`held_out_rms` over ``CV_FOLDS`` folds."""
-    folds = min(CV_FOLDS, len(G) // 2)
-    if folds < 3:
-        return "fixed", refine_intrinsics, {}
-    if refine_intrinsics is None and source == "calibrated":
-        refine: tuple[bool, ...] = (True, False)
-    else:
-        refine = (bool(refine_intrinsics),)
-    table = {}
-    for robot in ("fixed", "estimated"):
-        for r in refine:
-            table[f"robot {robot}, intrinsics {'refined' if r else 'held'}"] = held_out_rms(
-                G,
-                corners,
-                camera.K,
-                camera.dist,
-                start.X,
-                start.Y,
-                setup=setup,
-                robot_noise=robot,
-                refine_intrinsics=r,
-                loss=loss,
-                folds=folds,
-            )
-    best = min(table, key=lambda k: table[k])
-    robot = "estimated" if "estimated" in best else "fixed"
-    return robot, best.endswith("refined"), table
-
-
-def _covariances(fit: ReprojectionFit, start: Calibration) -> tuple[Array, Array]:
-    """The refinement's covariance of X and Y, NaN where the start found the motions do not
-    determine a part (a degenerate motion: the corners do not determine it either)."""
-    cov = fit.covariance[:12, :12].copy()
+def _covariances(covariance: Array, start: Calibration) -> tuple[Array, Array]:
+    """The refinement's covariance of X and Y (of the global parameters ``covariance``), NaN
+    where the start found the motions do not determine a part (a degenerate motion: the corners
+    do not determine it either)."""
+    cov = covariance[:12, :12].copy()
     for offset, reference in ((0, start.covariance_X), (6, start.covariance_Y)):
         if reference is not None:
             bad = offset + np.flatnonzero(np.isnan(np.diag(reference)))
@@ -807,10 +861,10 @@ def _records(
     choice: dict[int, tuple[int, int, PoseCandidate, float]],
     ordered: dict[int, Detection],
     chain_rms: dict[int, float],
-    model: tuple[Intrinsics, Array, Array, str, Board],
+    model: tuple[Intrinsics, Array, Array, str, Board, float],
 ) -> list[ImageRecord]:
-    """One record per image."""
-    camera, X, Y, setup, board = model
+    """One record per image (``model``: the camera, X, Y, the setup, the board and its scale)."""
+    camera, X, Y, setup, board, s_board = model
     records = []
     for i, det in enumerate(detections):
         record = ImageRecord(
@@ -828,7 +882,9 @@ def _records(
             view = ordered[i]
             rms = chain_rms.get(i)
             if rms is None:  # left out: its corners predicted through the chain
-                one = Corners.from_views([board.object_points[view.ids]], [view.image_points])
+                one = Corners.from_views(
+                    [s_board * board.object_points[view.ids]], [view.image_points]
+                )
                 one_rms = chain_reprojection(
                     G[i : i + 1], one, camera.K, camera.dist, X, Y, setup=setup
                 )[1]

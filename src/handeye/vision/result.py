@@ -21,6 +21,7 @@ and under ``diagnostics``, after the pose-based start's keys (its fit as
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal, cast
 
@@ -31,7 +32,7 @@ from numpy.typing import NDArray
 from handeye.diagnostics import Residuals
 from handeye.diagnostics.quality import predicted_camera_poses
 from handeye.estimation.model import check_loss
-from handeye.estimation.reprojection import Corners, ReprojectionFit, chain_reprojection
+from handeye.estimation.reprojection import Corners, ReprojectionFit, chain_reprojection, scaled
 from handeye.geometry.camera import project
 from handeye.motions import Setup
 from handeye.records import CornerRefinement, Refinement, jsonable
@@ -42,8 +43,10 @@ from handeye.vision.intrinsics import Intrinsics
 __all__ = [
     "CORNER_FIT_ON",
     "CameraRecord",
+    "CornerAdequacy",
     "ImageCalibration",
     "ImageRecord",
+    "ModelChoice",
     "SelectionSummary",
     "corner_cost",
     "corner_fit",
@@ -178,6 +181,76 @@ class SelectionSummary:
 
 
 @dataclass(frozen=True)
+class CornerAdequacy:
+    r"""Whether the corners' errors through the chain are what the corner model predicts.
+
+    The images' own poses (PnP) fit their corners with the fewest assumptions: their errors give
+    the pixel noise, ``pnp_sigma_px^2 = SSE_pnp / (2 m - 6 n)`` (m corners, n images, 6 pose
+    parameters an image). Through the robot chain with the MEASURED robot poses the model
+    predicts ``predicted_sigma_px^2 = pnp_sigma_px^2 + v_robot``, with ``v_robot`` the robot's
+    noise levels propagated to the pixels (0 with the robot held exact); the chain shows
+    ``chain_sigma_px^2 = SSE_chain / (2 m - p)`` (p global parameters determined). The model fits
+    while ``ratio = chain_sigma_px / predicted_sigma_px`` is within ``bound``; a ``ratio`` beyond
+    ``failed_ratio`` (and a chain RMS beyond a few pixels) is a failed fit, not a model off."""
+
+    pnp_rms_px: float
+    chain_rms_px: float
+    pnp_sigma_px: float
+    chain_sigma_px: float
+    predicted_sigma_px: float
+    dof_pnp: int
+    dof_chain: int
+    bound: float
+
+    @property
+    def ratio(self) -> float:
+        return self.chain_sigma_px / max(self.predicted_sigma_px, 1e-12)
+
+    @property
+    def adequate(self) -> bool:
+        return bool(self.ratio <= self.bound)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "pnp_rms_px": self.pnp_rms_px,
+            "chain_rms_px": self.chain_rms_px,
+            "pnp_sigma_px": self.pnp_sigma_px,
+            "chain_sigma_px": self.chain_sigma_px,
+            "predicted_sigma_px": self.predicted_sigma_px,
+            "dof_pnp": self.dof_pnp,
+            "dof_chain": self.dof_chain,
+            "ratio": self.ratio,
+            "bound": self.bound,
+            "adequate": self.adequate,
+        }
+
+
+@dataclass(frozen=True)
+class ModelChoice:
+    """The corner model chosen by held-out prediction: each candidate's held-out corner RMS
+    (pixels; ``held_out_rms_px``, the table of ``CornerRefinement.model_selection``), its
+    difference from the chosen one and the standard error of that difference (pixels), the
+    ``chosen`` label, ``why`` in words and the ``method`` of the cross-validation."""
+
+    held_out_rms_px: Mapping[str, float]
+    difference_px: Mapping[str, float]
+    standard_error_px: Mapping[str, float]
+    chosen: str
+    why: str
+    method: str
+
+    def to_dict(self) -> dict[str, Any]:
+        """The keys added to ``diagnostics.refinement.model_selection``."""
+        return {
+            "chosen": self.chosen,
+            "why": self.why,
+            "method": self.method,
+            "difference_px": dict(self.difference_px),
+            "standard_error_px": dict(self.standard_error_px),
+        }
+
+
+@dataclass(frozen=True)
 class ImageCalibration:
     """The result of :func:`~handeye.vision.pipeline.calibrate_from_images`.
 
@@ -207,6 +280,10 @@ class ImageCalibration:
         Its convergence and cost.
     fit:
         The refinement itself, when there was one.
+    adequacy:
+        The chain's corner errors against the model's prediction (:class:`CornerAdequacy`).
+    model_choice:
+        How the corner model was chosen (:class:`ModelChoice`), when by cross-validation.
     """
 
     calibration: Calibration
@@ -218,6 +295,8 @@ class ImageCalibration:
     corner_refinement: CornerRefinement | None = None
     corner_fit: Refinement | None = None
     fit: ReprojectionFit | None = field(default=None, repr=False)
+    adequacy: CornerAdequacy | None = None
+    model_choice: ModelChoice | None = None
 
     # --- the Calibration's attributes -----------------------------------------------------------
     @property
@@ -299,6 +378,13 @@ class ImageCalibration:
         """(n_images,) which images are in the calibration."""
         return np.array([r.used for r in self.images], dtype=bool)
 
+    @property
+    def board_scale(self) -> float:
+        """The board scale the result uses (object points times it are metric): 1 unless
+        estimated (``scale``)."""
+        sc = self.calibration.scale
+        return 1.0 if sc is None else float(sc.value)
+
     def predicted_corners(self, index: int, ids: npt.ArrayLike | None = None) -> Array:
         """Pixels (k, 2) of the board's corners ``ids`` (default: those detected in the image,
         else all) in image ``index``, projected through the robot chain from its measured robot
@@ -307,7 +393,7 @@ class ImageCalibration:
         board = parse_board(self.board)
         if ids is None:
             ids = record.ids if len(record.ids) else board.ids
-        o = board.object_points[np.asarray(ids, dtype=np.int64)]
+        o = self.board_scale * board.object_points[np.asarray(ids, dtype=np.int64)]
         P = predicted_camera_poses(record.T_base_gripper[None], self.X, self.Y, self.setup)[0]
         p = o @ P[:3, :3].T + P[:3, 3]
         uv = project(np.where(p[:, 2:] > 0, p, 1.0), self.intrinsics.K, self.intrinsics.dist)
@@ -326,6 +412,10 @@ class ImageCalibration:
         d["selection"] = self.selection.to_dict()
         if self.corner_refinement is not None:
             d["refinement"] = self.corner_refinement.to_dict()
+            if self.model_choice is not None:
+                d["refinement"].setdefault("model_selection", {}).update(
+                    self.model_choice.to_dict()
+                )
         if self.corner_fit is not None:
             d["maximum_likelihood"] = self.corner_fit.to_dict()
         return cast(dict[str, Any], jsonable(d))
@@ -341,6 +431,8 @@ class ImageCalibration:
             "corners": int(sum(r.corners for r in self.images if r.used)),
             "measure": REPROJECTION_MEASURE,
         }
+        if self.adequacy is not None:
+            d["reprojection_px"]["adequacy"] = self.adequacy.to_dict()
         d["board"] = self.board
         d["images"] = [r.to_dict() for r in self.images]
         return d
@@ -364,6 +456,25 @@ class ImageCalibration:
             f"  corners through the robot chain: RMS {self.reprojection_rms_px:.3f} px over "
             f"{len(used)} of {len(self.images)} images ({sum(r.corners for r in used)} corners)"
         )
+        if self.adequacy is not None:
+            a = self.adequacy
+            extra.append(
+                f"  model adequacy: corners through the chain {a.chain_sigma_px:.3f} px 1 sigma "
+                f"against {a.predicted_sigma_px:.3f} px predicted (PnP {a.pnp_sigma_px:.3f} px): "
+                f"ratio {a.ratio:.2f}, bound {a.bound:.2f}, "
+                + ("fits" if a.adequate else "does not fit")
+            )
+        u = self.calibration.uncertainty
+        if u is not None:
+            extra.append(
+                f"  uncertainty: {u.kind} (jackknife over {u.n} {u.over} against the linearised "
+                f"covariance: {u.statistic:.2f}, bound {u.bound:.2f})"
+            )
+        if self.model_choice is not None:
+            extra.append(f"  corner model: {self.model_choice.chosen} ({self.model_choice.why})")
+        sc = self.calibration.scale
+        if sc is not None and sc.source == "estimated" and sc.std is not None:
+            extra.append(f"  board scale: {sc.value:.5f} +- {sc.std:.5f} (estimated)")
         extra.extend(f"  not used: {r.name} ({r.reason})" for r in self.images if not r.used)
         return "\n".join(lines[:at] + extra + lines[at:])
 
@@ -411,6 +522,7 @@ def corner_cost(fit: ReprojectionFit, G: Array, corners: Corners, setup: str) ->
     """The Gaussian negative log-likelihood of the refinement at its end (module docstring of
     :mod:`~handeye.estimation.reprojection`): half the whitened sum of squares of the corners
     (at the measured robot poses when fixed, at the estimated ones otherwise) and of the robot."""
+    corners = scaled(corners, fit.scale)
     err, _ = chain_reprojection(fit.G, corners, fit.K, fit.dist, fit.X, fit.Y, setup=setup)
     cost = 0.5 * float(np.sum(err * err)) / fit.pixel_sigma**2
     if fit.robot_model != "fixed":

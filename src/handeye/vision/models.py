@@ -1,0 +1,374 @@
+r"""The corner model of a calibration from images, chosen per data set by held-out prediction,
+and the tests of whether it fits.
+
+**Candidates** (:func:`candidates`): the robot held exact or its poses noisy measurements with
+levels estimated jointly (``robot_noise``), the board scale held at 1 or estimated (``scale``: a
+printed board or a square size a few percent off, equivalently the camera's translations), and
+the intrinsics held or refined (when calibrated from these images). They are ordered by their
+freedom (the robot's 6 per image, then the intrinsics, then the scale).
+
+**Choice** (:func:`choose_model`): each candidate is fitted on all images (warm-started from a
+fitted neighbour, iterations capped), and each image is predicted through the chain with its
+MEASURED robot pose by the fit without it, to one Gauss-Newton step
+(:func:`~handeye.estimation.reprojection.leave_one_image_out`). The held-out sum of squares of
+image v is ``e_v``; a candidate with more freedom replaces the current choice only when it
+predicts better by more than the standard error of the difference (the one-standard-error rule),
+``sum_v (e_v' - e_v) < -sqrt(n var_v(e_v' - e_v))``: held-out prediction never favours freedom
+for its own sake, as the in-sample fit does. The intrinsics and the scale are chosen first with
+the robot held exact; the robot's noise estimated is then tried with the chosen intrinsics and
+scale (one fit of the costly model rather than four).
+
+**Adequacy** (:func:`corner_adequacy`, :class:`~handeye.vision.result.CornerAdequacy`): the
+chain's corner errors against the model's prediction, with the images' own PnP poses as the
+measure of the pixel noise; and (:func:`image_uncertainty`) the jackknife over images against the
+linearised covariance (:func:`~handeye.estimation.uncertainty.adequacy_statistic`). The result
+carries the linearised covariance while the latter is within :func:`image_adequacy_bound`, else
+the jackknife over images floored at the linearised covariance (:func:`floored_jackknife`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from handeye.estimation.engine import NULL_RTOL, State, jackknife_covariance
+from handeye.estimation.model import Loss
+from handeye.estimation.reprojection import (
+    Corners,
+    HeldOutImages,
+    ReprojectionFit,
+    leave_one_image_out,
+    pose_reprojection,
+    refine_reprojection,
+)
+from handeye.estimation.uncertainty import adequacy_bound, adequacy_statistic
+from handeye.records import Uncertainty
+from handeye.vision.result import CornerAdequacy, ModelChoice
+
+__all__ = [
+    "ADEQUACY_RATIO_BOUND",
+    "CV_ITERATIONS",
+    "CV_MAX_CORNERS",
+    "FAILED_RATIO",
+    "MIN_CV_IMAGES",
+    "Candidate",
+    "candidates",
+    "choose_model",
+    "corner_adequacy",
+    "floored_jackknife",
+    "image_adequacy_bound",
+    "image_uncertainty",
+]
+
+Array = NDArray[np.float64]
+
+#: Fewest images for the choice by cross-validation (fewer: the simplest candidate).
+MIN_CV_IMAGES = 6
+#: Iterations of a candidate's fit during the choice (the chosen one is then fitted to the end).
+CV_ITERATIONS = 12
+#: The choice runs on at most about this many corners (every k-th corner of each image): the
+#: models differ by what the images share, which a subset of each image's corners shows as well.
+CV_MAX_CORNERS = 3000
+#: The corner model fits while the chain's corner sigma is at most this many times the predicted.
+ADEQUACY_RATIO_BOUND = 1.5
+#: A chain corner sigma beyond this many times the predicted (and an RMS beyond FAILED_PX) is a
+#: failed fit: no robot or camera error explains it.
+FAILED_RATIO = 50.0
+FAILED_PX = 5.0
+CV_METHOD = "leave one image out, one Gauss-Newton step from the fit on all images"
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """A corner model: the robot ``"fixed"`` or ``"estimated"``, the intrinsics refined or
+    held, the board scale estimated or held at 1."""
+
+    robot: str
+    refine_intrinsics: bool
+    scale: bool
+
+    @property
+    def label(self) -> str:
+        """``robot fixed, intrinsics refined`` and, with the scale, ``, scale estimated``."""
+        base = f"robot {self.robot}, intrinsics {'refined' if self.refine_intrinsics else 'held'}"
+        return base + (", scale estimated" if self.scale else "")
+
+    def freedom(self, n_images: int, n_intrinsics: int) -> int:
+        """Free parameters beyond X and Y."""
+        return (
+            6 * n_images * (self.robot != "fixed")
+            + n_intrinsics * self.refine_intrinsics
+            + int(self.scale)
+        )
+
+
+def candidates(
+    robot_noise: tuple[float, float] | str,
+    refine_intrinsics: bool | None,
+    scale: str,
+    source: str,
+) -> list[Candidate]:
+    """The candidate models of the options: each option ``"auto"`` (or ``refine_intrinsics``
+    None with intrinsics calibrated from these images) contributes both of its values."""
+    robots = ("fixed", "estimated") if robot_noise == "auto" else (robot_noise,)
+    if refine_intrinsics is None:
+        refines = (False, True) if source == "calibrated" else (False,)
+    else:
+        refines = (bool(refine_intrinsics),)
+    scales = {"auto": (False, True), "estimate": (True,), "fixed": (False,)}[scale]
+    return [
+        Candidate(r if isinstance(r, str) else "given", f, s)
+        for r in robots
+        for f in refines
+        for s in scales
+    ]
+
+
+def _fit(
+    c: Candidate,
+    robot_noise: tuple[float, float] | str,
+    data: tuple[Array, Corners, Array, Array, Array, Array, str, Loss],
+    warm: ReprojectionFit | None,
+    max_iterations: int,
+) -> ReprojectionFit:
+    G, corners, K, dist, X0, Y0, setup, loss = data
+    return refine_reprojection(
+        G,
+        corners,
+        K,
+        dist,
+        X0,
+        Y0,
+        setup=setup,
+        robot_noise=robot_noise if c.robot == "given" else c.robot,
+        refine_intrinsics=c.refine_intrinsics,
+        estimate_scale=c.scale,
+        loss=loss,
+        max_iterations=max_iterations,
+        warm=warm,
+    )
+
+
+def _neighbour(c: Candidate, fits: dict[Candidate, ReprojectionFit]) -> ReprojectionFit | None:
+    """The fitted candidate that differs least from ``c`` (the warm start)."""
+    if not fits:
+        return None
+
+    def distance(other: Candidate) -> int:
+        return (
+            2 * (other.robot != c.robot)
+            + (other.refine_intrinsics != c.refine_intrinsics)
+            + (other.scale != c.scale)
+        )
+
+    return fits[min(fits, key=distance)]
+
+
+def choose_model(
+    cands: list[Candidate],
+    robot_noise: tuple[float, float] | str,
+    data: tuple[Array, Corners, Array, Array, Array, Array, str, Loss],
+) -> tuple[ReprojectionFit, HeldOutImages, Candidate, ModelChoice | None]:
+    """The candidate of the one-standard-error rule on held-out images (module docstring): its
+    fit (to convergence), its held-out images, the candidate, and the record of the choice (None
+    with one candidate or fewer than :data:`MIN_CV_IMAGES` images: the simplest candidate)."""
+    n, n_intrinsics = len(data[0]), 4 + len(data[3])
+    cands = sorted(cands, key=lambda c: c.freedom(n, n_intrinsics))
+    if len(cands) == 1 or n < MIN_CV_IMAGES:
+        fit = _fit(cands[0], robot_noise, data, None, 50)
+        return fit, leave_one_image_out(fit), cands[0], None
+    corners = data[1]
+    step = max(1, math.ceil(len(corners) / CV_MAX_CORNERS))
+    sub = (*data[:1], _every(corners, step), *data[2:])
+    fits: dict[Candidate, ReprojectionFit] = {}
+    held: dict[Candidate, HeldOutImages] = {}
+
+    def evaluate(group: list[Candidate]) -> None:
+        for c in group:
+            fits[c] = _fit(c, robot_noise, sub, _neighbour(c, fits), CV_ITERATIONS)
+            held[c] = leave_one_image_out(fits[c])
+
+    robots = list(dict.fromkeys(c.robot for c in cands))  # in order of freedom
+    first = [c for c in cands if c.robot == robots[0]]
+    evaluate(first)
+    chosen, why = _one_standard_error(first, held)
+    for robot in robots[1:]:  # the other robot model with the chosen intrinsics and scale
+        other = Candidate(robot, chosen.refine_intrinsics, chosen.scale)
+        if other in cands:
+            evaluate([other])
+            chosen, why = _one_standard_error([chosen, other], held, why)
+    method = CV_METHOD
+    if step > 1:
+        method += f", on every {step}th corner of each image ({len(sub[1])} of {len(corners)})"
+    fit = _fit(chosen, robot_noise, data, fits[chosen], 50)  # on every corner, to the end
+    record = _record(list(fits), held, chosen, why, method)
+    return fit, leave_one_image_out(fit), chosen, record
+
+
+def _every(corners: Corners, step: int) -> Corners:
+    """Every ``step``-th corner of each image (all of them at 1)."""
+    if step == 1:
+        return corners
+    first = np.r_[0, np.flatnonzero(np.diff(corners.image)) + 1]
+    rank = np.arange(len(corners)) - np.repeat(first, np.diff(np.r_[first, len(corners)]))
+    keep = rank % step == 0
+    return Corners(corners.image[keep], corners.object_points[keep], corners.image_points[keep])
+
+
+def _one_standard_error(
+    cands: list[Candidate], held: dict[Candidate, HeldOutImages], why: str = ""
+) -> tuple[Candidate, str]:
+    """The first (simplest) candidate unless one with more freedom predicts the held-out images
+    better by more than the standard error of the difference (in order of freedom), and why."""
+    chosen = cands[0]
+    why = why or (
+        "the simplest candidate: no candidate with more freedom predicts the held-out images "
+        "better by more than one standard error of the difference"
+    )
+    for c in cands[1:]:
+        d = held[c].squared_px - held[chosen].squared_px
+        se = math.sqrt(len(d) * float(np.var(d, ddof=1)))
+        if float(np.sum(d)) < -se:
+            why = (
+                f"predicts the held-out images better than {chosen.label} by "
+                f"{-float(np.sum(d)) / max(se, 1e-300):.1f} standard errors of the difference "
+                "(a model with more freedom must beat a simpler one by more than one)"
+            )
+            chosen = c
+    return chosen, why
+
+
+def _record(
+    cands: list[Candidate],
+    held: dict[Candidate, HeldOutImages],
+    chosen: Candidate,
+    why: str,
+    method: str,
+) -> ModelChoice:
+    """The record of the choice: held-out RMS, difference from the chosen and its standard
+    error (pixels of RMS: the sum-of-squares figures divided by ``2 m RMS``)."""
+    ref = held[chosen]
+    m = int(np.sum(ref.counts))
+    diff, se = {}, {}
+    for c in cands:
+        d = held[c].squared_px - ref.squared_px
+        diff[c.label] = held[c].rms_px - ref.rms_px
+        se[c.label] = math.sqrt(len(d) * float(np.var(d, ddof=1))) / (2 * m * ref.rms_px)
+    return ModelChoice(
+        held_out_rms_px={c.label: held[c].rms_px for c in cands},
+        difference_px=diff,
+        standard_error_px=se,
+        chosen=chosen.label,
+        why=why,
+        method=method,
+    )
+
+
+def _robot_pixel_variance(fit: ReprojectionFit) -> float:
+    """The robot's noise levels propagated to the pixels: the mean over the corners'
+    coordinates of ``J_l diag(s_r^2 I, s_t^2 I) J_l^T`` (0 with the robot held exact)."""
+    problem, sol = fit.problem, fit.solution
+    if fit.robot_model == "fixed" or problem is None or sol is None:
+        return 0.0
+    state = State(sol.state.globals, problem.Gt)
+    lin = problem.linearize(state, problem.evaluate(state))
+    assert lin.Jl is not None
+    v = np.array([fit.robot_rotation_sigma**2] * 3 + [fit.robot_translation_sigma**2] * 3)
+    J = lin.Jl * problem.sigma[0]
+    return float(np.mean(np.sum(J * J * v, axis=2)))
+
+
+def corner_adequacy(
+    fit: ReprojectionFit, T_cam_target: Array, corners: Corners, K: Array, dist: Array
+) -> CornerAdequacy:
+    """:class:`~handeye.vision.result.CornerAdequacy` of a fit, with the images' own poses
+    ``T_cam_target`` (n, 4, 4) under the intrinsics ``K``, ``dist`` (the corners unscaled)."""
+    e_pnp = pose_reprojection(T_cam_target, corners, K, dist)
+    m, n = len(corners), len(T_cam_target)
+    sol = fit.solution
+    p = _determined(sol.reduced.S) if sol is not None else 12
+    sse_pnp = float(np.sum(e_pnp * e_pnp))
+    dof_pnp, dof_chain = max(2 * m - 6 * n, 1), max(2 * m - p, 1)
+    pnp_sigma = math.sqrt(sse_pnp / dof_pnp)
+    sse_chain = m * fit.chain_rms_px**2
+    return CornerAdequacy(
+        pnp_rms_px=math.sqrt(sse_pnp / m),
+        chain_rms_px=fit.chain_rms_px,
+        pnp_sigma_px=pnp_sigma,
+        chain_sigma_px=math.sqrt(sse_chain / dof_chain),
+        predicted_sigma_px=math.sqrt(pnp_sigma**2 + _robot_pixel_variance(fit)),
+        dof_pnp=dof_pnp,
+        dof_chain=dof_chain,
+        bound=ADEQUACY_RATIO_BOUND,
+    )
+
+
+def _determined(S: Array) -> int:
+    """The number of directions where ``S`` carries information."""
+    return adequacy_statistic(S, np.zeros_like(S))[1]
+
+
+def image_adequacy_bound(k: int) -> float:
+    """The bound on the jackknife-over-images statistic at ``k`` images: the poses' bound
+    (:func:`~handeye.estimation.uncertainty.adequacy_bound`), checked on rendered image sets
+    with a correct model (docs/benchmarks.md)."""
+    return adequacy_bound(k)
+
+
+def image_uncertainty(
+    fit: ReprojectionFit, held: HeldOutImages, adequacy: CornerAdequacy
+) -> tuple[Uncertainty, Array]:
+    """The uncertainty record over the images (the jackknife of the one-step leave-one-image-out
+    changes against the linearised covariance) and the covariance of the global parameters the
+    result reports: the linearised one while the model is adequate, else the jackknife."""
+    k = len(held.steps)
+    C_J = jackknife_covariance(held.steps)
+    assert fit.solution is not None
+    statistic, _ = adequacy_statistic(fit.solution.reduced.S, C_J)
+    bound = image_adequacy_bound(k)
+    adequate = statistic <= bound
+    note = None
+    if not adequate:
+        note = (
+            f"the images scatter {statistic:.1f} times more than the corner model predicts "
+            f"(bound {bound:.2f} at {k} images): the reported 1-sigma is the jackknife over the "
+            "images"
+        )
+    elif not adequacy.adequate:
+        note = (
+            f"the corners through the chain are {adequacy.ratio:.1f} times the predicted "
+            "sigma, but the images do not scatter more than the model predicts"
+        )
+    C_F = floored_jackknife(fit.covariance, C_J)
+    record = Uncertainty(
+        kind="linearised" if adequate else "jackknife",
+        over="images",
+        n=k,
+        statistic=statistic,
+        bound=bound,
+        linearised_X=fit.covariance[0:6, 0:6],
+        linearised_Y=fit.covariance[6:12, 6:12],
+        jackknife_X=C_F[0:6, 0:6],
+        jackknife_Y=C_F[6:12, 6:12],
+        note=note,
+    )
+    return record, fit.covariance if adequate else C_F
+
+
+def floored_jackknife(C_L: Array, C_J: Array) -> Array:
+    r"""The jackknife covariance ``C_J`` floored at the linearised one ``C_L``: in the basis
+    where ``C_L`` is the identity, ``C_J``'s eigenvalues below 1 raised to 1,
+    ``C = L max(I, L^-1 C_J L^-T) L^T`` (``C_L = L L^T``). The jackknife of few images is
+    noisy and, in some directions, below what the pixel noise alone allows; floored, it widens
+    the intervals where the images scatter more than the model predicts and nowhere narrows
+    them."""
+    w, V = np.linalg.eigh((C_L + C_L.T) / 2)
+    keep = w > NULL_RTOL * max(float(w[-1]), 1e-300)
+    L = V[:, keep] * np.sqrt(w[keep])  # C_L = L L^T on its support
+    Linv = (V[:, keep] / np.sqrt(w[keep])).T
+    m, U = np.linalg.eigh(Linv @ ((C_J + C_J.T) / 2) @ Linv.T)
+    B = L @ U
+    return np.asarray((B * np.maximum(m, 1.0)) @ B.T, dtype=np.float64)
