@@ -11,8 +11,8 @@ Setups (docs/conventions.md):
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import cast
+from dataclasses import dataclass, replace
+from typing import Literal, cast
 
 import numpy as np
 import numpy.typing as npt
@@ -20,7 +20,15 @@ from numpy.typing import NDArray
 
 from handeye import solvers
 from handeye.diagnostics import pose_residuals
-from handeye.diagnostics.doctor import Diagnosis, apply_fixes, convention_error, diagnose
+from handeye.diagnostics.doctor import (
+    SCALE_SIGNIFICANCE,
+    SCALE_WARNING,
+    SCALE_WARNING_PREFIX,
+    Diagnosis,
+    apply_fixes,
+    convention_error,
+    diagnose,
+)
 from handeye.errors import CalibrationFailedError, DegenerateMotionError, InputError
 from handeye.estimation.likelihood import Fit, fit_maximum_likelihood
 from handeye.estimation.model import Loss, NoiseModel, check_loss
@@ -40,6 +48,7 @@ from handeye.records import (
     NoiseLevels,
     Observability,
     Refinement,
+    ScaleEstimate,
     Screening,
     Uncertainty,
 )
@@ -66,6 +75,10 @@ Mask = NDArray[np.bool_]
 
 #: With the noise estimated from fewer poses than this, the covariance is said to be optimistic
 #: (95% intervals: about 90% coverage at 5 poses, 93% at 10; docs/benchmarks.md).
+#: What ``scale=`` accepts (see :func:`calibrate`).
+ScaleMode = Literal["fixed", "estimate", "auto"]
+SCALE_MODES: tuple[ScaleMode, ...] = ("fixed", "estimate", "auto")
+
 FEW_POSES = 10
 FEW_POSES_WARNING = "the noise levels are estimated from only"
 #: Rounds of (inlier test, noise estimate, fit) until the inliers no longer change.
@@ -111,6 +124,7 @@ def calibrate(
     fix_conventions: bool = False,
     seed: int = 0,
     force: bool = False,
+    scale: str = "fixed",
 ) -> Calibration:
     """Calibrate X and Y from robot poses and camera poses.
 
@@ -149,6 +163,14 @@ def calibrate(
         raising :class:`~handeye.errors.ConventionError`.
     seed:
         ``auto`` only: seed of the random minimal sets (results are repeatable).
+    scale:
+        ``auto`` only: the scale of the camera's translations (metres per camera unit).
+        ``"fixed"`` (default): they are metric. ``"estimate"``: estimated with X and Y (a
+        monocular camera, structure from motion, a board size in doubt) and reported with its
+        1-sigma in ``result.scale``. ``"auto"``: estimated when the convention doctor's scale
+        test finds the robot's and the camera's translations significantly (and by more than
+        :data:`~handeye.diagnostics.doctor.SCALE_WARNING`) apart, held at 1 otherwise; a common
+        unit factor (mm vs m) stays a convention finding.
     force:
         ``auto`` only: return a failed fit (:func:`fit_failure`) with a warning instead of
         raising :class:`~handeye.errors.CalibrationFailedError`.
@@ -178,8 +200,13 @@ def calibrate(
     """
     check_setup(setup)
     checked_loss = check_loss(loss)
+    scale_mode = check_scale(scale)
     if method != AUTO:
         solvers.get(method)
+        if scale_mode != "fixed":
+            raise InputError(
+                f"scale={scale!r} needs method='auto' (the closed forms take metric translations)"
+            )
     calibration = calibrate_poses(
         Poses.checked(T_base_gripper, T_cam_target, setup),
         method=method,
@@ -190,8 +217,47 @@ def calibrate(
         strict=strict,
         fix_conventions=fix_conventions,
         seed=seed,
+        scale=scale_mode,
     )
     return _judged(calibration, force)
+
+
+def check_scale(scale: str) -> ScaleMode:
+    """``scale`` when it is one of :data:`SCALE_MODES` (InputError naming them otherwise)."""
+    for mode in SCALE_MODES:
+        if scale == mode:
+            return mode
+    raise InputError(f"unknown scale {scale!r}: use one of {', '.join(SCALE_MODES)}")
+
+
+def _scale_plan(diagnosis: Diagnosis, mode: ScaleMode) -> ScaleEstimate:
+    """The scale to start from and whether to estimate it (module docstring of ``scale=``):
+    the doctor's estimate (robot translations over the camera's) as the start."""
+    figure = diagnosis.translation_scale
+    s, sd = figure if figure is not None else (float("nan"), None)
+    start = s if np.isfinite(s) and s > 0 else 1.0
+    if mode == "estimate":
+        return ScaleEstimate(start, None, "estimated", "scale='estimate'")
+    if mode == "fixed" or not np.isfinite(s) or sd is None or not np.isfinite(sd):
+        return ScaleEstimate(1.0, None, "fixed")
+    named = any(f.code == "units-mismatch" and f.scale for f in diagnosis.findings)
+    significant = abs(s - 1.0) > SCALE_SIGNIFICANCE * sd and max(s, 1 / s) > SCALE_WARNING
+    test = (
+        f"the doctor's scale test: the robot's translations are {s:.4f} \u00b1 {sd:.4f} "
+        "times the camera's"
+    )
+    if significant and not named:
+        return ScaleEstimate(start, None, "estimated", f"scale='auto' and {test}")
+    return ScaleEstimate(1.0, None, "fixed", f"scale='auto', held at 1 by {test}")
+
+
+def _without_scale_findings(diagnosis: Diagnosis) -> Diagnosis:
+    """The diagnosis without what an estimated scale answers: the units finding, the warning."""
+    return replace(
+        diagnosis,
+        findings=[f for f in diagnosis.findings if f.code != "units-mismatch"],
+        warnings=[w for w in diagnosis.warnings if not w.startswith(SCALE_WARNING_PREFIX)],
+    )
 
 
 def _noise_in_range(noise: NoiseModel) -> NoiseModel:
@@ -314,6 +380,7 @@ def calibrate_poses(
     strict: bool = False,
     fix_conventions: bool = False,
     seed: int = 0,
+    scale: ScaleMode = "fixed",
 ) -> Calibration:
     """:func:`calibrate` on poses validated at the door (:meth:`Poses.checked
     <handeye.poses.Poses.checked>`) and checked options (a known ``loss``, ``noise`` checked):
@@ -327,6 +394,9 @@ def calibrate_poses(
         closed = _calibrate_closed_form(poses, solvers.get(method), pairing=pairing, frames=frames)
         return closed.with_warnings(*poses.repairs)
     diagnosis = diagnose(poses.T_base_gripper, poses.T_cam_target, setup=poses.setup)
+    plan = _scale_plan(diagnosis, scale)
+    if plan.source == "estimated":
+        diagnosis = _without_scale_findings(diagnosis)
     notes: list[str] = list(poses.repairs)
     if diagnosis.findings:
         if not fix_conventions:
@@ -343,6 +413,7 @@ def calibrate_poses(
         seed=seed,
         doctor=diagnosis,
         notes=(*notes, *diagnosis.warnings),
+        scale=plan,
     )
 
 
@@ -411,6 +482,7 @@ def calibrate_auto(
     seed: int,
     doctor: Diagnosis | None = None,
     notes: Sequence[str] = (),
+    scale: ScaleEstimate | None = None,
 ) -> Calibration:
     """The ``auto`` pipeline on validated poses.
 
@@ -426,14 +498,22 @@ def calibrate_auto(
        on the inliers with ``loss``; repeated until the inliers no longer change. The covariance
        is that of the last fit.
 
+    7. With a ``scale`` to estimate: the steps above on the camera translations times its start,
+       then maximum likelihood on the inliers with the scale as a 13th parameter
+       (:func:`_fit_scale`); the result's poses, residuals and covariance are those of that fit.
+
     ``doctor`` (the convention doctor's report on the poses as given) and ``notes`` (fixes
     applied, the doctor's warnings) go into the result after the pipeline's own warnings.
     Motions that are all pure translations raise DegenerateMotionError first.
     """
     _check_rotation_content(poses)
+    if scale is not None and scale.source == "estimated":
+        poses = poses.scaled(scale.value)
     robust = _robust_start(poses, seed)
     closed = _closed_start(poses, robust.inliers, strict)
     fitted = _fit_with_inlier_test(poses, robust, closed, noise, loss)
+    if scale is not None and scale.source == "estimated":
+        fitted, poses, scale = _fit_scale(poses, fitted, closed, loss, scale)
     fit, inliers = fitted.fit, fitted.inliers
     deficiency = closed.observability.rank_deficiency
     uncertainty = _uncertainty(fit, deficiency)
@@ -473,7 +553,29 @@ def calibrate_auto(
         else NoiseLevels("estimated", fitted.model, NOISE_NOTE),
         refinement=Refinement(fit.iterations, fit.converged, fit.message, fit.cost, loss),
         uncertainty=uncertainty,
+        scale=scale,
     )
+
+
+def _fit_scale(
+    poses: Poses, fitted: _Fitted, closed: _ClosedStart, loss: Loss, start: ScaleEstimate
+) -> tuple[_Fitted, Poses, ScaleEstimate]:
+    """Step 7: maximum likelihood with the camera translation scale (relative to the start, on
+    the poses already scaled by it) on the inliers; the poses rescaled by the estimate."""
+    fit = _fit_on(
+        poses,
+        fitted.inliers,
+        fitted.fit.X,
+        fitted.fit.Y,
+        fitted.model,
+        loss,
+        closed.fixed,
+        scale=1.0,
+    )
+    value = start.value * fit.scale
+    std = None if fit.scale_std is None else start.value * fit.scale_std
+    estimate = ScaleEstimate(value, std, "estimated", start.reason)
+    return replace(fitted, fit=fit), poses.scaled(fit.scale), estimate
 
 
 def _uncertainty(fit: Fit, deficiency: int) -> Uncertainty:
@@ -652,8 +754,10 @@ def _fit_on(
     model: NoiseModel,
     loss: Loss,
     fixed: Array | None,
+    scale: float | None = None,
 ) -> Fit:
-    """Maximum likelihood on the absolute poses of ``mask`` from (``fit_X``, ``fit_Y``)."""
+    """Maximum likelihood on the absolute poses of ``mask`` from (``fit_X``, ``fit_Y``) (with the
+    camera translation ``scale`` from that start, when given)."""
     return fit_maximum_likelihood(
         poses.T_base_gripper[mask],
         poses.T_cam_target[mask],
@@ -663,6 +767,7 @@ def _fit_on(
         noise=model,
         loss=loss,
         fixed=fixed,
+        scale=scale,
     )
 
 

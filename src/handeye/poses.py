@@ -97,6 +97,13 @@ class Poses:
     def __len__(self) -> int:
         return len(self.T_base_gripper)
 
+    def scaled(self, scale: float) -> Poses:
+        """The poses with the camera's translations multiplied by ``scale`` (metres per camera
+        unit); the chain ``C`` scales with them in both setups."""
+        T = self.T_cam_target.copy()
+        T[:, :3, 3] *= scale
+        return Poses(self.T_base_gripper, T, self.setup, self.repairs)
+
     def take(self, mask: NDArray[np.bool_]) -> Poses:
         """The poses where ``mask`` (n,) is true."""
         return Poses(self.T_base_gripper[mask], self.T_cam_target[mask], self.setup, self.repairs)

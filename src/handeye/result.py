@@ -265,7 +265,13 @@ class Calibration:
                     if np.isnan(sd[3:]).any()
                     else ("[" + ", ".join(f"{v:.2f}" for v in 1e3 * sd[3:]) + "] mm")
                 )
-                lines.append(f"      1 sigma: rotation {rot}, translation {trans}")
+                kind = f" ({self.uncertainty.kind})" if self.uncertainty is not None else ""
+                lines.append(f"      1 sigma{kind}: rotation {rot}, translation {trans}")
+        if self.scale is not None and self.scale.source == "estimated":
+            std = f" \u00b1 {self.scale.std:.5f}" if self.scale.std is not None else ""
+            lines.append(f"  camera translation scale: {self.scale.value:.5f}{std} m per unit")
+        if self.uncertainty is not None and self.uncertainty.note:
+            lines.append(f"  uncertainty: {self.uncertainty.note}")
         lines.append(
             f"  residuals: {self.residuals.rotation_rms_deg:.3f} deg, "
             f"{self.residuals.translation_rms_mm:.2f} mm RMS over {int(self.inliers.sum())} poses"

@@ -110,6 +110,14 @@ def add_calibration_arguments(p: argparse.ArgumentParser, methods: list[str]) ->
         help="robust loss of the final refinement (default none)",
     )
     model.add_argument(
+        "--scale",
+        choices=("fixed", "estimate", "auto"),
+        default="fixed",
+        help="the camera's translation scale: fixed (default: metric), estimate (with X and Y: "
+        "a monocular camera, a board size in doubt), auto (estimated when the doctor finds the "
+        "robot's and camera's translations apart)",
+    )
+    model.add_argument(
         "--strict",
         action="store_true",
         help="fail (exit 1) when the motions cannot determine X, instead of "
@@ -227,6 +235,7 @@ def run(args: argparse.Namespace) -> int:
             fix_conventions=args.fix_conventions,
             seed=args.seed,
             force=args.force,
+            scale=args.scale,
         )
     except ConventionError as exc:  # the same findings, in the command line's words
         raise convention_error(exc.findings, cli=True) from None

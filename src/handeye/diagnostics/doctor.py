@@ -78,6 +78,10 @@ UNNAMED_SCALE = 5.0
 #: A scale beyond this factor (but within ``SCALE_TOLERANCE``) is a warning: same units, but a
 #: board's square size or a focal length off by a few percent scales every camera translation.
 SCALE_WARNING = 1.025
+#: How the doctor's warnings about the translation scale begin.
+SCALE_WARNING_PREFIX = "the robot's translations are"
+#: The scale is significant when this many standard deviations from 1.
+SCALE_SIGNIFICANCE = 5.0
 #: Relative misfit of the translation equations beyond which a convention is not the whole story.
 TRANSLATION_MISFIT = 0.1
 #: ... and a warning when the translations that fit no X, as given, exceed this share (noise alone
@@ -132,9 +136,13 @@ def fix_text(finding: Finding, *, cli: bool = False) -> str:
     ``--robot-units mm`` or ``--camera-units mm``."""
     scale = finding.scale
     millimetres = scale is not None and np.isclose(max(scale, 1.0 / scale), 1000.0)
-    if cli and finding.code == "units-mismatch" and scale is not None and millimetres:
-        which = "robot" if scale > 1.0 else "camera"
-        return f"give --{which}-units mm (the {which} translations are in millimetres)"
+    if finding.code == "units-mismatch":
+        estimate = "--scale estimate" if cli else "scale='estimate'"
+        arbitrary = f"; if the camera's scale is arbitrary (monocular), give {estimate} instead"
+        if cli and scale is not None and millimetres:
+            which = "robot" if scale > 1.0 else "camera"
+            return f"give --{which}-units mm (the {which} translations are in millimetres)"
+        return finding.fix + arbitrary
     return finding.fix
 
 
@@ -727,7 +735,7 @@ def _units(step: _Step) -> _Step:
         return done
     off = max(scale, 1.0 / scale)
     snapped, name = _name_scale(scale)
-    if not abs(scale - 1.0) > 5.0 * scale_sd:
+    if not abs(scale - 1.0) > SCALE_SIGNIFICANCE * scale_sd:
         return done
     if off > SCALE_TOLERANCE and (name or off > UNNAMED_SCALE):
         which = "robot" if scale > 1 else "camera"
@@ -750,7 +758,7 @@ def _units(step: _Step) -> _Step:
         return _Step(step.G, step.T, step.fit, (finding,), figures=figures)
     if off > SCALE_TOLERANCE:
         warning = (
-            f"the robot's translations are {scale:.3f} \u00b1 {scale_sd:.3f} times the "
+            f"{SCALE_WARNING_PREFIX} {scale:.3f} \u00b1 {scale_sd:.3f} times the "
             "camera's: more than a board size given wrong explains, but no common unit "
             "factor (mm, cm, inches or feet vs m), so no fix is applied; check both files' "
             "units and the board size, and look for poses paired with the wrong instants "
@@ -758,7 +766,7 @@ def _units(step: _Step) -> _Step:
         )
     elif off > SCALE_WARNING:
         warning = (
-            f"the robot's translations are {scale:.4f} \u00b1 {scale_sd:.4f} times the "
+            f"{SCALE_WARNING_PREFIX} {scale:.4f} \u00b1 {scale_sd:.4f} times the "
             f"camera's ({100 * abs(scale - 1):.1f}% apart): a board square or marker size "
             "given wrong, or a camera focal length off, scales every camera translation; "
             "check the board's printed size (robot kinematics off by as much are rarer)"

@@ -40,9 +40,11 @@ from numpy.typing import NDArray
 from handeye.estimation.engine import (
     LOSSES,
     NULL_RTOL,
+    Block,
     Evaluation,
     Linearization,
     RobustLoss,
+    ScalarBlock,
     SE3Block,
     State,
     covariance_of,
@@ -93,8 +95,9 @@ class Fit:
         (n, 4, 4) estimated true gripper poses.
     covariance:
         (12, 12) covariance of ``(a, b, c, d)`` (X rotation, X translation, Y rotation, Y
-        translation), rotations in radians and translations in metres; ``S^-1`` at the optimum.
-        Unobservable directions (see ``null_directions``) are excluded by a pseudo-inverse.
+        translation; 13 x 13 with the scale last when estimated), rotations in radians and
+        translations in metres; ``S^-1`` at the optimum. Unobservable directions (see
+        ``null_directions``) are excluded by a pseudo-inverse.
     noise:
         The noise model used for the final weights.
     weights:
@@ -111,8 +114,10 @@ class Fit:
     information:
         (12, 12) the undamped Schur complement ``S`` at the optimum.
     leave_one_out:
-        (n, 12) the one-step change of ``(a, b, c, d)`` when each pose is left out
-        (:func:`~handeye.estimation.engine.leave_one_out`).
+        (n, 12) the one-step change of ``(a, b, c, d)`` (and the scale) when each pose is left
+        out (:func:`~handeye.estimation.engine.leave_one_out`).
+    scale, scale_std:
+        The camera translation scale (1 when not estimated) and its 1-sigma (None then).
     """
 
     X: Array
@@ -130,6 +135,8 @@ class Fit:
     information_eigenvalues: Array = field(default_factory=lambda: np.zeros(12))
     information: Array = field(default_factory=lambda: np.zeros((12, 12)))
     leave_one_out: Array = field(default_factory=lambda: np.zeros((0, 12)))
+    scale: float = 1.0
+    scale_std: float | None = None
 
 
 def _log_rotations(R: Array) -> Array:
@@ -169,7 +176,11 @@ def chain_prediction(G: Array, X: Array, Y: Array, setup: str) -> Array:
     return transform_from(RP, tP)
 
 
-def _residuals(Gt: Array, Ct: Array, G: Array, X: Array, Y: Array, setup: str) -> Residuals12:
+def _residuals(
+    Gt: Array, Ct: Array, G: Array, X: Array, Y: Array, setup: str, scale: float = 1.0
+) -> Residuals12:
+    """The residual blocks; with a camera translation ``scale`` (metres per camera unit) the
+    camera's translation residual is ``t~_C - t_P / scale``, in the camera's units."""
     P = chain_prediction(G, X, Y, setup)
     RGt = np.swapaxes(G[:, :3, :3], -1, -2)
     RPt = np.swapaxes(P[:, :3, :3], -1, -2)
@@ -177,7 +188,7 @@ def _residuals(Gt: Array, Ct: Array, G: Array, X: Array, Y: Array, setup: str) -
         robot_rot=_log_rotations(RGt @ Gt[:, :3, :3]),
         robot_trans=Gt[:, :3, 3] - G[:, :3, 3],
         camera_rot=_log_rotations(RPt @ Ct[:, :3, :3]),
-        camera_trans=Ct[:, :3, 3] - P[:, :3, 3],
+        camera_trans=Ct[:, :3, 3] - P[:, :3, 3] / scale,
     )
 
 
@@ -254,20 +265,30 @@ def robot_jacobian(robot_rot: Array, s_rot: float, s_trans: float) -> Array:
 
 
 def _jacobians(
-    res: Residuals12, G: Array, X: Array, Y: Array, setup: str, noise: NoiseModel
+    res: Residuals12,
+    G: Array,
+    X: Array,
+    Y: Array,
+    setup: str,
+    noise: NoiseModel,
+    scale: float | None = None,
 ) -> tuple[Array, Array]:
-    """Whitened Jacobians of r_i: global (n, 12, 12) and local (n, 12, 6)."""
+    """Whitened Jacobians of r_i: global (n, 12, 12) and local (n, 12, 6); with a ``scale``
+    block, a 13th global column ``t_P / scale^2`` on the camera translation rows."""
     n = len(G)
     s = noise.as_array()
-    Jg = np.zeros((n, 12, 12))
+    k = 1.0 if scale is None else scale
+    Jg = np.zeros((n, 12, 12 if scale is None else 13))
     Jl = np.zeros((n, 12, 6))
     Jl[:, 0:6] = robot_jacobian(res.robot_rot, s[0], s[1])  # robot residuals: local only
     d = chain_derivatives(G, X, Y, setup)
     Jinv = inverse_left_jacobian(res.camera_rot)
-    Jg[:, 6:9] = -(Jinv @ d.drho_g) / s[2]
+    Jg[:, 6:9, :12] = -(Jinv @ d.drho_g) / s[2]
     Jl[:, 6:9] = -(Jinv @ d.drho_l) / s[2]
-    Jg[:, 9:12] = -d.dtp_g / s[3]
-    Jl[:, 9:12] = -d.dtp_l / s[3]
+    Jg[:, 9:12, :12] = -d.dtp_g / (k * s[3])
+    Jl[:, 9:12] = -d.dtp_l / (k * s[3])
+    if scale is not None:
+        Jg[:, 9:12, 12] = chain_prediction(G, X, Y, setup)[:, :3, 3] / (k * k * s[3])
     return Jg, Jl
 
 
@@ -289,25 +310,37 @@ def chain_residual_model(
 
 
 class PoseProblem:
-    """The absolute-pose likelihood as an engine problem: global blocks X and Y (left SE(3)), local
-    blocks the true gripper poses, one row of 12 whitened residuals per pose, no priors (the robot
-    residuals are in the row, under the robust loss with the camera's)."""
+    """The absolute-pose likelihood as an engine problem: global blocks X and Y (left SE(3)) and,
+    with ``scale``, the camera translation scale (a :class:`ScalarBlock`, metres per camera unit);
+    local blocks the true gripper poses, one row of 12 whitened residuals per pose, no priors (the
+    robot residuals are in the row, under the robust loss with the camera's)."""
 
-    blocks = (SE3Block(), SE3Block())
+    blocks: tuple[Block, ...] = (SE3Block(), SE3Block())
 
     def __init__(
-        self, Gt: Array, Ct: Array, setup: str, noise: NoiseModel, loss: RobustLoss
+        self,
+        Gt: Array,
+        Ct: Array,
+        setup: str,
+        noise: NoiseModel,
+        loss: RobustLoss,
+        scale: bool = False,
     ) -> None:
         self.Gt, self.Ct, self.setup, self.noise, self.loss = Gt, Ct, setup, noise, loss
+        self.scale = scale
+        if scale:
+            self.blocks = (SE3Block(), SE3Block(), ScalarBlock(0.01))
 
     def evaluate(self, state: State) -> Evaluation:
-        X, Y = state.globals
-        res = _residuals(self.Gt, self.Ct, state.local, X, Y, self.setup)
+        X, Y = state.globals[:2]
+        k = float(state.globals[2]) if self.scale else 1.0
+        res = _residuals(self.Gt, self.Ct, state.local, X, Y, self.setup, k)
         return Evaluation(pose_residuals_whitened(res, self.noise), extra=res)
 
     def linearize(self, state: State, evaluation: Evaluation) -> Linearization:
-        X, Y = state.globals
-        Jg, Jl = _jacobians(evaluation.extra, state.local, X, Y, self.setup, self.noise)
+        X, Y = state.globals[:2]
+        k = float(state.globals[2]) if self.scale else None
+        Jg, Jl = _jacobians(evaluation.extra, state.local, X, Y, self.setup, self.noise, k)
         return Linearization(Jg, Jl)
 
     def update_noise(
@@ -327,6 +360,7 @@ def fit_maximum_likelihood(
     loss: Loss = "none",
     loss_scale: float = 3.0,
     fixed: Array | None = None,
+    scale: float | None = None,
     max_iterations: int = 50,
     tolerance: float = 1e-9,
 ) -> Fit:
@@ -348,6 +382,9 @@ def fit_maximum_likelihood(
     fixed:
         (k, 12) parameter directions held at their initial values (a gauge for degenerate motion:
         the directions the motions cannot determine); excluded from the covariance too.
+    scale:
+        None (the camera's translations are metric), or the start of the camera translation
+        scale to estimate with X and Y (a 13th parameter, metres per camera unit).
     max_iterations, tolerance:
         Stop after so many Levenberg-Marquardt iterations, or when the relative decrease of the
         cost and the step are below ``tolerance``.
@@ -357,20 +394,32 @@ def fit_maximum_likelihood(
     Fit
     """
     problem = PoseProblem(
-        T_base_gripper, T_cam_target, setup, noise, RobustLoss(loss, loss_scale, 12.0)
+        T_base_gripper,
+        T_cam_target,
+        setup,
+        noise,
+        RobustLoss(loss, loss_scale, 12.0),
+        scale=scale is not None,
     )
+    g = 12 if scale is None else 13
     fixed = None if fixed is None else np.asarray(fixed, dtype=np.float64)
-    start = State((X0.copy(), Y0.copy()), T_base_gripper.copy())
+    if fixed is not None and fixed.shape[1] < g:
+        fixed = np.pad(fixed, ((0, 0), (0, g - fixed.shape[1])))
+    values: tuple[object, ...] = (X0.copy(), Y0.copy())
+    if scale is not None:
+        values = (*values, float(scale))
+    start = State(values, T_base_gripper.copy())
     sol = least_squares(
         problem, start, fixed=fixed, max_iterations=max_iterations, tolerance=tolerance
     )
-    X, Y = sol.state.globals
+    X, Y = sol.state.globals[:2]
     _, evals, null = solve_reduced(sol.reduced.S, sol.reduced.rhs, fixed)
+    covariance = covariance_of(sol.reduced.S, fixed)
     return Fit(
         X=X,
         Y=Y,
         G=sol.state.local,
-        covariance=covariance_of(sol.reduced.S, fixed),
+        covariance=covariance,
         noise=noise,
         weights=sol.weights,
         cost=sol.report.cost,
@@ -382,6 +431,8 @@ def fit_maximum_likelihood(
         information_eigenvalues=evals,
         information=sol.reduced.S,
         leave_one_out=leave_one_out(problem, sol, fixed=fixed),
+        scale=1.0 if scale is None else float(sol.state.globals[2]),
+        scale_std=None if scale is None else float(np.sqrt(max(covariance[12, 12], 0.0))),
     )
 
 
