@@ -50,3 +50,8 @@ def test_big_inputs_quick_runs() -> None:
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert float(cells[4]) < 0.05 and float(cells[5]) < 1.0  # X error: deg, mm
     assert cells[7].endswith(f"of {1200 * 1199 // 2}")  # the pre-filter's sample is stated
+
+
+def test_scale_benchmark_runs() -> None:
+    out = run_benchmark("scale.py", "--smoke")
+    assert "| 10 |" in out and "scale='auto' held the scale at 1" in out, out[-2000:]

@@ -415,8 +415,14 @@ def _precision_items(result: CalibrationResult) -> list[Item]:
         if result.corner_refinement is not None
         else "the maximum-likelihood fit at the noise levels below"
     )
+    kind = cal.uncertainty.kind if cal.uncertainty is not None else "linearised"
+    source = (
+        f"the jackknife over the {cal.uncertainty.over} (the noise model does not fit)"
+        if cal.uncertainty is not None and kind == "jackknife"
+        else f"the covariance of {fit}"
+    )
     detail = (
-        f"1\u03c3 per axis from the covariance of {fit}. Good within {GOOD[0]} deg / "
+        f"1\u03c3 per axis from {source}. Good within {GOOD[0]} deg / "
         f"{GOOD[1]} mm, usable within {USABLE[0]} deg / {USABLE[1]} mm."
     )
     if level == "warn":
@@ -433,11 +439,56 @@ def _precision_items(result: CalibrationResult) -> list[Item]:
     return [Item(level, f"Precision: {words}", detail, key="precision")]
 
 
+def _adequacy(cal: Calibration) -> list[Item]:
+    """The model-adequacy test (``uncertainty.adequacy``): does the spread of the leave-one-out
+    estimates match the noise model's covariance?"""
+    u = cal.uncertainty
+    if u is None:
+        return []
+    figure = (
+        f"The leave-one-out estimates over the {u.n} {u.over} scatter {number(u.statistic, 3)} "
+        f"times as much as the noise model predicts (tr(S C<sub>jack</sub>)/p; a correct model "
+        f"stays within {number(u.bound, 3)} at {u.n} {u.over})."
+    )
+    if u.adequate:
+        return [Item("ok", "The noise model fits the data", figure, key="adequacy")]
+    return [
+        Item(
+            "warn",
+            "The noise model does not fit: the 1\u03c3 are the jackknife's",
+            f"{figure} Errors that are not white (robot kinematics, compliance, a focal length or "
+            "board size off) make the linearised covariance optimistic; the reported 1\u03c3 "
+            "is the jackknife over the views instead.",
+            "look for a systematic error: a wrong board size or focal length (try --scale auto), "
+            "a robot that needs its kinematics calibrated, a camera that moved on its mount",
+            "adequacy",
+        )
+    ]
+
+
+def _scale(cal: Calibration) -> list[Item]:
+    """The camera translation scale, when estimated."""
+    sc = cal.scale
+    if sc is None or sc.source != "estimated":
+        return []
+    std = f" \u00b1 {number(sc.std, 3)}" if sc.std is not None else ""
+    return [
+        Item(
+            "info",
+            f"Camera translation scale estimated: {number(sc.value, 5)}{std} m per camera unit",
+            esc(sc.reason or ""),
+            key="scale",
+        )
+    ]
+
+
 def diagnostic_items(result: CalibrationResult, band: Band | None) -> list[Item]:
     """The diagnostics of a result, in reading order."""
     cal = result.calibration
     return [
         *_precision_items(result),
+        *_adequacy(cal),
+        *_scale(cal),
         *_doctor(cal),
         *_outliers(cal),
         *_observability(cal),
