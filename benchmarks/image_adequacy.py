@@ -15,7 +15,12 @@ and the share of sets within the bounds, with the X error's Mahalanobis distance
 reported covariance (chi-square(6) 95% quantile 3.55: the share within it is the coverage of the
 95% ellipsoid).
 
-Run: ``python benchmarks/image_adequacy.py [--pools 3] [--pool 24] [--sizes 8 12 24]``.
+``--projected`` replaces the rendering by the board's corners projected through the true camera
+with white Gaussian noise (0.1 px): the corner model then holds exactly, which the rendered
+corners (found by a detector in blurred, noisy images) only approximate.
+
+Run: ``python benchmarks/image_adequacy.py [--pools 3] [--pool 24] [--sizes 8 12 24]
+[--projected]``.
 """
 
 from __future__ import annotations
@@ -29,9 +34,10 @@ from collections import defaultdict
 import numpy as np
 
 from handeye.geometry import rotvec_from_matrix
-from handeye.sim import Noise
-from handeye.sim.images import render_image_set
-from handeye.vision import Intrinsics, detect_board
+from handeye.geometry.camera import project
+from handeye.sim import Noise, simulate
+from handeye.sim.images import board_frame, render_image_set
+from handeye.vision import Detection, Intrinsics, detect_board, parse_board
 from handeye.vision.models import ADEQUACY_RATIO_BOUND, image_adequacy_bound
 from handeye.vision.pipeline import calibrate_from_images
 
@@ -55,6 +61,24 @@ def subsets(n: int, k: int, count: int, rng: np.random.Generator) -> list[np.nda
     return out[:count]
 
 
+def projected(
+    board_spec: str, setup: str, n: int, seed: int
+) -> tuple[np.ndarray, list, np.ndarray]:
+    """Robot poses (white noise 0.005 deg, 0.02 mm), detections of corners projected with
+    0.1 px white noise, and the true X (in the board's frame)."""
+    board = parse_board(board_spec)
+    d = simulate(n, setup=setup, rng=seed, noise=Noise(0.005, 0.02, 0.0, 0.0))
+    S = board_frame(board)
+    X = d.X if setup == "eye-in-hand" else d.X @ S
+    rng = np.random.default_rng(seed)
+    dets = []
+    for k, T_k in enumerate(d.true_T_cam_target @ S):
+        uv = project(board.object_points @ T_k[:3, :3].T + T_k[:3, 3], CAMERA.K, CAMERA.dist)
+        uv = uv + rng.normal(0.0, 0.1, uv.shape)
+        dets.append(Detection(f"v{k}.png", board.spec, True, uv, board.ids, CAMERA.image_size))
+    return d.T_base_gripper, dets, X
+
+
 def mahalanobis(cal, X_true: np.ndarray) -> float:
     e = np.concatenate(
         [rotvec_from_matrix(X_true[:3, :3] @ cal.X[:3, :3].T), X_true[:3, 3] - cal.X[:3, 3]]
@@ -68,6 +92,7 @@ def main() -> int:
     parser.add_argument("--pool", type=int, default=24, help="views per pool")
     parser.add_argument("--sizes", type=int, nargs="+", default=[8, 12, 24])
     parser.add_argument("--per-pool", type=int, default=6, help="subsets per pool and size")
+    parser.add_argument("--projected", action="store_true", help="projected corners, no images")
     args = parser.parse_args()
     started = time.perf_counter()
     rows: dict[int, list[tuple[float, float, float, float]]] = defaultdict(list)
@@ -75,23 +100,27 @@ def main() -> int:
         for s, setup in enumerate(SETUPS):
             for pool in range(args.pools):
                 seed = 5000 + 100 * b + 10 * s + pool
-                with tempfile.TemporaryDirectory(prefix="handeye-adequacy-") as tmp:
-                    rs = render_image_set(
-                        tmp,
-                        args.pool,
-                        board=board,
-                        setup=setup,
-                        intrinsics=CAMERA,
-                        robot_noise=Noise(0.005, 0.02),
-                        rng=seed,
-                    )
-                    dets = detect_board(tmp, board, workers=2)
+                if args.projected:
+                    G_all, dets, X_true = projected(board, setup, args.pool, seed)
+                else:
+                    with tempfile.TemporaryDirectory(prefix="handeye-adequacy-") as tmp:
+                        rs = render_image_set(
+                            tmp,
+                            args.pool,
+                            board=board,
+                            setup=setup,
+                            intrinsics=CAMERA,
+                            robot_noise=Noise(0.005, 0.02),
+                            rng=seed,
+                        )
+                        dets = detect_board(tmp, board, workers=2)
+                    G_all, X_true = rs.T_base_gripper, rs.X
                 rng = np.random.default_rng(seed)
                 for k in args.sizes:
                     count = 1 if k >= args.pool else args.per_pool
                     for idx in subsets(args.pool, k, count, rng):
                         cal = calibrate_from_images(
-                            rs.T_base_gripper[idx],
+                            G_all[idx],
                             [dets[i] for i in idx],
                             board,
                             setup=setup,
@@ -102,12 +131,13 @@ def main() -> int:
                         u = cal.calibration.uncertainty
                         assert u is not None and cal.adequacy is not None
                         rows[k].append(
-                            (u.statistic, u.bound, cal.adequacy.ratio, mahalanobis(cal, rs.X))
+                            (u.statistic, u.bound, cal.adequacy.ratio, mahalanobis(cal, X_true))
                         )
                 print(f"  {board} {setup} pool {pool} done", file=sys.stderr)
+    kind = "projected corners (0.1 px white)" if args.projected else "rendered views"
     print(
         f"Correct model (white robot noise estimated, true camera), {args.pools} pools of "
-        f"{args.pool} rendered views per board and setup ({time.perf_counter() - started:.0f} s)\n"
+        f"{args.pool} {kind} per board and setup ({time.perf_counter() - started:.0f} s)\n"
     )
     print(
         "| images | sets | jackknife statistic median | p99 | bound | within | "

@@ -78,6 +78,11 @@ def image_results() -> dict[str, dict[str, Any]]:
     G, dets, _, _, _ = synthetic(board, "eye-in-hand", seed=0, n=12)
     out["images given"] = calibrate_from_images(G, dets, board, intrinsics=CAMERA)
     out["images calibrated"] = calibrate_from_images(G, dets, board, robot_noise="auto")
+    # the keys of every corner model, whichever the cross-validation chooses on these data
+    out["images estimated, refined"] = calibrate_from_images(
+        G, dets, board, robot_noise="estimated", refine_intrinsics=True, scale="estimate"
+    )
+    out["images auto, refined"] = calibrate_from_images(G, dets, board, refine_intrinsics=True)
     G, dets, _, _, _ = synthetic(board, "eye-to-hand", seed=1, n=12)
     out["images eye-to-hand"] = calibrate_from_images(
         G, dets, board, intrinsics=CAMERA, setup="eye-to-hand"

@@ -144,13 +144,25 @@ def test_the_pipeline_recovers_X_to_the_accuracy_the_noise_allows(render_small, 
     assert defaults.intrinsics_refined and defaults.intrinsics_source == "calibrated"
 
 
-def test_robot_noise_auto_picks_the_model_of_the_data(tmp_path: Path, small_camera) -> None:
-    """White robot noise (the simulation's, here 0.05 deg and 0.2 mm) is best predicted by the
-    estimated robot model (on kuka_2 it is the fixed one, docs/benchmarks.md)."""
+def test_robot_noise_auto_chooses_by_held_out_images(tmp_path: Path, small_camera) -> None:
+    """White robot noise (the simulation's, here 0.05 deg and 0.2 mm): the robot model and the
+    intrinsics are chosen by the held-out images (one Gauss-Newton step from the full fit,
+    checked here against refits without each image), by the one-standard-error rule."""
+    from handeye.estimation.reprojection import leave_one_image_out
+
     rs = render_image_set(
         tmp_path, 10, board=CHARUCO, intrinsics=small_camera, robot_noise=Noise(0.05, 0.2), rng=2
     )
     cal = calibrate_from_images(rs.T_base_gripper, rs.folder, CHARUCO, robot_noise="auto")
-    table = cal.diagnostics["refinement"]["model_selection"]["held_out_rms_px"]
-    assert len(table) == 4 and cal.diagnostics["refinement"]["robot_model"] == "estimated"
-    assert min(table, key=table.get).startswith("robot estimated")
+    selection = cal.diagnostics["refinement"]["model_selection"]
+    table = selection["held_out_rms_px"]
+    assert {"robot fixed, intrinsics held", "robot fixed, intrinsics refined"} <= set(table)
+    assert any(k.startswith("robot estimated") for k in table)
+    chosen = selection["chosen"]
+    assert cal.diagnostics["refinement"]["robot_model"] == chosen.split(",")[0].split()[1]
+    for label, rms in table.items():  # nothing predicts better by more than a standard error
+        assert rms > table[chosen] - selection["standard_error_px"][label] - 1e-9
+    assert cal.fit is not None
+    one_step, exact = leave_one_image_out(cal.fit), leave_one_image_out(cal.fit, exact=True)
+    assert one_step.rms_px == pytest.approx(exact.rms_px, rel=0.03)
+    np.testing.assert_allclose(one_step.steps[:, :12], exact.steps[:, :12], atol=2e-4)

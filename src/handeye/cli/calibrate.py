@@ -112,10 +112,11 @@ def add_calibration_arguments(p: argparse.ArgumentParser, methods: list[str]) ->
     model.add_argument(
         "--scale",
         choices=("fixed", "estimate", "auto"),
-        default="fixed",
-        help="the camera's translation scale: fixed (default: metric), estimate (with X and Y: "
-        "a monocular camera, a board size in doubt), auto (estimated when the doctor finds the "
-        "robot's and camera's translations apart)",
+        default=None,
+        help="the camera's translation scale: fixed (default from poses: metric), estimate "
+        "(with X and Y: a monocular camera, a board size in doubt), auto (from poses: estimated "
+        "when the doctor finds the robot's and camera's translations apart; from images, the "
+        "default: estimated when that predicts held-out images better)",
     )
     model.add_argument(
         "--strict",
@@ -234,7 +235,7 @@ def run(args: argparse.Namespace) -> int:
             fix_conventions=args.fix_conventions,
             seed=args.seed,
             force=args.force,
-            scale=args.scale,
+            scale=args.scale or "fixed",
         )
     except ConventionError as exc:  # the same findings, in the command line's words
         raise convention_error(exc.findings, cli=True) from None

@@ -526,9 +526,16 @@ class HeldOutImages:
         return math.sqrt(float(np.sum(self.squared_px)) / max(int(np.sum(self.counts)), 1))
 
 
-def leave_one_image_out(fit: ReprojectionFit) -> HeldOutImages:
-    """The one-step leave-one-image-out changes and held-out errors of a fit
-    (:class:`HeldOutImages`); O(n) batched solves, no refit."""
+#: A one-step change ``d_v`` with ``d_v^T S d_v`` beyond this (the whole data's information) is
+#: beyond the step's linear range: that image is refitted instead.
+LOO_TRUST = 4.0
+
+
+def leave_one_image_out(fit: ReprojectionFit, *, exact: bool = False) -> HeldOutImages:
+    """The leave-one-image-out changes and held-out errors of a fit (:class:`HeldOutImages`):
+    one Gauss-Newton step from the optimum (O(n) batched solves, no refit), except for the
+    images whose step is beyond its linear range (``d_v^T S d_v > LOO_TRUST``), which are
+    refitted without them from the optimum; with ``exact``, every image is refitted."""
     problem, sol = fit.problem, fit.solution
     if problem is None or sol is None:
         raise ValueError("the fit keeps no problem to leave images out of")
@@ -555,4 +562,57 @@ def leave_one_image_out(fit: ReprojectionFit) -> HeldOutImages:
     squared = np.asarray(
         np.bincount(corners.image, weights=np.sum(err * err, axis=1), minlength=n), dtype=float
     )
+    size = np.einsum("vi,ij,vj->v", steps, sol.reduced.S, steps)
+    redo = np.arange(n) if exact else np.flatnonzero(~(size <= LOO_TRUST))
+    for v in redo:  # a few images: a refit each
+        steps[v], squared[v] = _refit_without(problem, sol, int(v))
     return HeldOutImages(steps, squared, np.bincount(corners.image, minlength=n).astype(np.int64))
+
+
+def _refit_without(problem: CornerProblem, sol: Solution, v: int) -> tuple[Array, float]:
+    """The fit without image ``v`` from the optimum ``sol``: the change of the global
+    parameters (tangent space, block order) and the sum of squared errors (pixels^2) of image
+    v's corners through the chain with its measured robot pose."""
+    n = len(problem.Gt)
+    keep = np.flatnonzero(np.arange(n) != v)
+    where = np.full(n, -1)
+    where[keep] = np.arange(n - 1)
+    c = problem.corners
+    rows = where[c.image] >= 0
+    train = Corners(where[c.image[rows]], c.object_points[rows], c.image_points[rows])
+    sub = CornerProblem(
+        problem.Gt[keep],
+        train,
+        problem.setup,
+        problem.theta,
+        problem.refine_intrinsics,
+        problem.adjust_robot,
+        problem.loss,
+        problem.sigma.copy(),
+        (problem.estimate_pixels, problem.estimate_robot),
+        problem.estimate_scale,
+    )
+    start = State(sol.state.globals, sol.state.local[keep])
+    out = least_squares(sub, start, max_iterations=20, tolerance=1e-10, step_tolerance=1e-9)
+    step = _difference(problem.blocks, out.state.globals, sol.state.globals)
+    X, Y, K, dist, scale = sub.values(out.state)
+    one = Corners(
+        np.zeros(int(np.sum(~rows)), dtype=np.int64), c.object_points[~rows], c.image_points[~rows]
+    )
+    err, _ = chain_reprojection(
+        problem.Gt[v : v + 1], scaled(one, scale), K, dist, X, Y, setup=problem.setup
+    )
+    return step, float(np.sum(err * err))
+
+
+def _difference(blocks: tuple[Block, ...], a: tuple[Any, ...], b: tuple[Any, ...]) -> Array:
+    """``a - b`` in the blocks' tangent spaces: ``(log(R_a R_b^T), t_a - t_b)`` for an SE(3)
+    block (perturbed on the left), the plain difference otherwise."""
+    parts = []
+    for block, x, y in zip(blocks, a, b, strict=True):
+        if isinstance(block, SE3Block):
+            parts.append(rotvec_from_matrix(x[:3, :3] @ y[:3, :3].T))
+            parts.append(x[:3, 3] - y[:3, 3])
+        else:
+            parts.append(np.atleast_1d(np.asarray(x, dtype=np.float64) - y))
+    return np.concatenate(parts)

@@ -44,7 +44,7 @@ from handeye.estimation.reprojection import (
     pose_reprojection,
     refine_reprojection,
 )
-from handeye.estimation.uncertainty import adequacy_bound, adequacy_statistic
+from handeye.estimation.uncertainty import adequacy_statistic
 from handeye.records import Uncertainty
 from handeye.vision.result import CornerAdequacy, ModelChoice
 
@@ -53,6 +53,7 @@ __all__ = [
     "CV_ITERATIONS",
     "CV_MAX_CORNERS",
     "FAILED_RATIO",
+    "IMAGE_ADEQUACY_TERMS",
     "MIN_CV_IMAGES",
     "Candidate",
     "candidates",
@@ -311,11 +312,21 @@ def _determined(S: Array) -> int:
     return adequacy_statistic(S, np.zeros_like(S))[1]
 
 
+#: The bound on the jackknife-over-images statistic at k images,
+#: ``1 + a / sqrt(k - 1) + b / (k - 1) + c / (k - 1)^2`` (benchmarks/image_adequacy.py).
+IMAGE_ADEQUACY_TERMS = (0.6, 2.0, 180.0)
+
+
 def image_adequacy_bound(k: int) -> float:
-    """The bound on the jackknife-over-images statistic at ``k`` images: the poses' bound
-    (:func:`~handeye.estimation.uncertainty.adequacy_bound`), checked on rendered image sets
-    with a correct model (docs/benchmarks.md)."""
-    return adequacy_bound(k)
+    """The bound on the jackknife-over-images statistic at ``k`` images: the largest a correct
+    corner model shows (the 99th percentile over sets of projected corners with white noise and
+    white robot noise, benchmarks/image_adequacy.py: 5.2 at 8 images, 2.9 at 12, 1.55 at 24,
+    1.44 at 28). The poses' bound (:func:`~handeye.estimation.uncertainty.adequacy_bound`) is
+    too tight for images at few views: the statistic of a correct model passed it in 84% of
+    the sets of 8 images."""
+    a, b, c = IMAGE_ADEQUACY_TERMS
+    m = max(k - 1, 1)
+    return 1.0 + a / m**0.5 + b / m + c / m**2
 
 
 def image_uncertainty(

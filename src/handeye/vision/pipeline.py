@@ -421,8 +421,7 @@ def calibrate_from_images(
         )
     else:
         solved = _closed_form(G, T, camera, setup, method, frames, calibrate_options)
-    X, Y, T, final, fit = solved.X, solved.Y, solved.T, solved.camera, solved.fit
-    covariance_X, covariance_Y, method = solved.covariance_X, solved.covariance_Y, solved.method
+    X, Y, final, fit = solved.X, solved.Y, solved.camera, solved.fit
     warnings.extend(solved.warnings)
     s_board = fit.scale if fit is not None else 1.0
     err, per_image = chain_reprojection(
@@ -435,23 +434,7 @@ def calibrate_from_images(
     _warn_not_used(warnings, records, n)
     refined = solved.refine_intrinsics
     return ImageCalibration(
-        calibration=replace(
-            start,
-            X=X,
-            Y=Y,
-            setup=check_setup(setup),
-            method=method,
-            frames=frames or Frames(),
-            residuals=pose_residuals(G, T, X, Y, setup),
-            inliers=np.ones(len(G), dtype=bool),
-            warnings=tuple(warnings),
-            covariance_X=covariance_X,
-            covariance_Y=covariance_Y,
-            T_base_gripper=G,
-            T_cam_target=T,
-            uncertainty=solved.uncertainty if method == "auto" else None,
-            scale=solved.scale,
-        ),
+        calibration=_calibration(start, solved, G, setup, frames, warnings),
         camera=CameraRecord(final, camera, "given" if source == "given" else "calibrated", refined),
         board=board.spec,
         images=tuple(records),
@@ -468,6 +451,37 @@ def calibrate_from_images(
         fit=fit,
         adequacy=solved.adequacy,
         model_choice=solved.choice,
+    )
+
+
+def _calibration(
+    start: Calibration,
+    solved: _Solved,
+    G: Array,
+    setup: str,
+    frames: Frames | None,
+    warnings: list[str],
+) -> Calibration:
+    """The pose-level part of the result: the start's records with X, Y, the camera poses,
+    their residuals, the covariances, the uncertainty and the scale of the refinement (or of
+    the closed form)."""
+    X, Y, T = solved.X, solved.Y, solved.T
+    return replace(
+        start,
+        X=X,
+        Y=Y,
+        setup=check_setup(setup),
+        method=solved.method,
+        frames=frames or Frames(),
+        residuals=pose_residuals(G, T, X, Y, setup),
+        inliers=np.ones(len(G), dtype=bool),
+        warnings=tuple(warnings),
+        covariance_X=solved.covariance_X,
+        covariance_Y=solved.covariance_Y,
+        T_base_gripper=G,
+        T_cam_target=T,
+        uncertainty=solved.uncertainty,
+        scale=solved.scale,
     )
 
 

@@ -472,9 +472,6 @@ class ImageCalibration:
             )
         if self.model_choice is not None:
             extra.append(f"  corner model: {self.model_choice.chosen} ({self.model_choice.why})")
-        sc = self.calibration.scale
-        if sc is not None and sc.source == "estimated" and sc.std is not None:
-            extra.append(f"  board scale: {sc.value:.5f} +- {sc.std:.5f} (estimated)")
         extra.extend(f"  not used: {r.name} ({r.reason})" for r in self.images if not r.used)
         return "\n".join(lines[:at] + extra + lines[at:])
 
