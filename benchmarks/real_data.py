@@ -15,11 +15,17 @@ In one run, on the same detections (``handeye.vision.detect_board``) and the sam
   start;
 - ours: ``handeye.vision.pipeline.calibrate_from_images``.
 
+Ours with its defaults chooses the corner model by held-out images (``handeye.vision.models``):
+the table of candidates, the adequacy figures, and the reported sigma of X against the EXACT
+leave-one-image-out jackknife spread of X per axis (the chosen model refitted 28 times on 27
+images, and the whole pipeline run 28 times on 27 images), target 0.7-1.5 times.
+
 The measure is the corner RMS through the robot chain: every corner projected with
 ``T_cam_target`` predicted from the MEASURED robot pose, X, Y and the method's intrinsics. Then
 leave-one-image-out: each image predicted by the calibration of the 27 others (intrinsics from all
 28 as the start; ours refines them on the 27 when it refines them). Timings: detection of the 28
-images without cache on ``--workers`` threads; our pipeline after detection; the refinement alone.
+images without cache on ``--workers`` threads; our pipeline after detection; the refinement alone;
+``handeye calibrate --images`` end to end without the detection cache (target 10 s on 2 cores).
 
 Run: ``python benchmarks/real_data.py [--data DIR] [--workers N]``; ``DIR`` defaults to
 ``$HANDEYE_SHARED_DATA/kuka_2`` or ``../shared/data/kuka_2`` beside the repository.
@@ -29,7 +35,9 @@ from __future__ import annotations
 
 import argparse
 import os
+import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -41,8 +49,14 @@ import numpy as np
 import handeye
 from handeye import io
 from handeye.calibration import estimate_Y
-from handeye.estimation.reprojection import Corners, chain_reprojection, refine_reprojection
-from handeye.geometry import transform_from, transform_inverse
+from handeye.estimation.engine import jackknife_covariance
+from handeye.estimation.reprojection import (
+    Corners,
+    chain_reprojection,
+    leave_one_image_out,
+    refine_reprojection,
+)
+from handeye.geometry import rotvec_from_matrix, transform_from, transform_inverse
 from handeye.vision import calibrate_intrinsics, detect_board, parse_board
 from handeye.vision.pipeline import calibrate_from_images
 
@@ -112,6 +126,107 @@ def rms(err: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.sum(err * err, axis=1))))
 
 
+def cli_cold(data: Path) -> None:
+    """``handeye calibrate --robot ... --images ... --board ...`` as the README runs it, without
+    the detection cache, in a fresh interpreter (imports included)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "handeye",
+                "calibrate",
+                "--robot",
+                str(data / "RobotPosesVec.txt"),
+                "--images",
+                str(data),
+                "--board",
+                SPEC,
+                "--no-cache",
+                "--quiet",
+                "-o",
+                str(Path(tmp) / "result.json"),
+            ],
+            check=True,
+            stdout=subprocess.DEVNULL,
+        )
+
+
+def print_choice(ours: Any) -> None:
+    """The model chosen by held-out images: each candidate's figure, its difference from the
+    chosen and the standard error of the difference; the adequacy figures."""
+    choice = ours.model_choice
+    print(f"\n### The corner model, chosen by held-out images ({choice.method})\n")
+    print("| candidate | held-out RMS (px) | difference (px) | standard error (px) |")
+    print("|---|---:|---:|---:|")
+    for label, value in choice.held_out_rms_px.items():
+        mark = "**" if label == choice.chosen else ""
+        print(
+            f"| {mark}{label}{mark} | {value:.3f} | {choice.difference_px[label]:+.3f} | "
+            f"{choice.standard_error_px[label]:.3f} |"
+        )
+    print(f"\nchosen: {choice.chosen}: {choice.why}")
+    a, u = ours.adequacy, ours.calibration.uncertainty
+    print(
+        f"\nadequacy (a): chain {a.chain_sigma_px:.3f} px 1 sigma ({a.dof_chain} dof) against "
+        f"{a.predicted_sigma_px:.3f} px predicted from PnP ({a.pnp_sigma_px:.3f} px, "
+        f"{a.dof_pnp} dof; PnP RMS {a.pnp_rms_px:.3f} px): ratio {a.ratio:.2f}, bound "
+        f"{a.bound:.2f}: {'fits' if a.adequate else 'does not fit'}"
+    )
+    print(
+        f"adequacy (b): jackknife over {u.n} images against the linearised covariance "
+        f"{u.statistic:.1f}, bound {u.bound:.2f}: uncertainty.kind = {u.kind}"
+    )
+
+
+def tangent(X: np.ndarray, X0: np.ndarray) -> np.ndarray:
+    """X - X0 in the covariance's tangent space: (log(R R0^T), t - t0)."""
+    return np.concatenate([rotvec_from_matrix(X[:3, :3] @ X0[:3, :3].T), X[:3, 3] - X0[:3, 3]])
+
+
+def print_uncertainty(ours: Any, G: np.ndarray, dets: list[Any], board: Any) -> None:
+    """The reported sigma of X against the EXACT leave-one-image-out jackknife spread, per axis:
+    the chosen model refitted 28 times on 27 images (from the full fit), and the whole pipeline
+    (``calibrate_from_images`` with its defaults, intrinsics calibrated from the 27 images, the
+    model chosen again) run 28 times."""
+    n = len(dets)
+    refits = leave_one_image_out(ours.fit, exact=True)
+    one_step = leave_one_image_out(ours.fit)
+    pipeline = []
+    for k in range(n):
+        keep = np.arange(n) != k
+        rest = [d for d, m in zip(dets, keep, strict=True) if m]
+        pipeline.append(tangent(calibrate_from_images(G[keep], rest, board).X, ours.X))
+    spreads = {
+        "one-step jackknife (what ours reports when the model does not fit)": one_step.steps[:, :6],
+        "exact jackknife: the chosen model refitted on 27 images": refits.steps[:, :6],
+        "exact jackknife: the whole pipeline on 27 images": np.array(pipeline),
+    }
+    sd = np.sqrt(np.diag(ours.covariance_X))
+    lin = np.sqrt(np.diag(ours.calibration.uncertainty.linearised_X))
+    print("\n### Reported sigma of X against the leave-one-image-out jackknife spread\n")
+    print("| | rot x | rot y | rot z (deg) | trans x | trans y | trans z (mm) |")
+    print("|---|---:|---:|---:|---:|---:|---:|")
+
+    def row(label: str, v: np.ndarray) -> None:
+        cells = [f"{x:.3f}" for x in np.degrees(v[:3])] + [f"{x:.2f}" for x in 1e3 * v[3:]]
+        print(f"| {label} | " + " | ".join(cells) + " |")
+
+    row(f"reported sigma ({ours.calibration.uncertainty.kind})", sd)
+    row("linearised sigma", lin)
+    ratios = {}
+    for label, steps in spreads.items():
+        spread = np.sqrt(np.diag(jackknife_covariance(steps)))
+        row(label, spread)
+        ratios[label] = sd / spread
+    print("\n| reported / spread | rot x | rot y | rot z | trans x | trans y | trans z | target |")
+    print("|---|---:|---:|---:|---:|---:|---:|---|")
+    for label, r in ratios.items():
+        ok = bool(np.all((r >= 0.7) & (r <= 1.5)))
+        cells = " | ".join(f"{x:.2f}" for x in r)
+        print(f"| {label} | {cells} | 0.7-1.5: {verdict(ok)} |")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, default=default_data())
@@ -144,11 +259,12 @@ def main() -> int:
         G, corners, K, dist, *cv_results[best], setup=SETUP, refine_intrinsics=True
     )
     ours, t_ours = timed(lambda: calibrate_from_images(G, dets, board))
-    ours_fixed_K = calibrate_from_images(G, dets, board, intrinsics=intr)
-    ours_estimated = calibrate_from_images(G, dets, board, robot_noise="estimated")
-    ours_auto, t_auto = timed(lambda: calibrate_from_images(G, dets, board, robot_noise="auto"))
-    assert ours_auto.corner_refinement is not None
-    auto_choice = ours_auto.corner_refinement.model_selection
+    ours_fixed_K = calibrate_from_images(
+        G, dets, board, intrinsics=intr, robot_noise="fixed", scale="fixed"
+    )
+    ours_estimated = calibrate_from_images(
+        G, dets, board, robot_noise="estimated", scale="fixed", refine_intrinsics=True
+    )
     start_doctor = ours.calibration.doctor  # the refinement alone, from our pose-based start
     assert start_doctor is not None
     assert ours.fit is not None
@@ -159,6 +275,7 @@ def main() -> int:
         )
     )
     doctor_inverted = handeye.diagnose(transform_inverse(G), ours.T_cam_target, setup=SETUP)
+    _, t_cli = timed(lambda: cli_cold(args.data))
 
     print(f"kuka_2 ({len(dets)} images, {SPEC}), OpenCV {cv2.__version__}, {os.cpu_count()} CPUs")
     print(
@@ -182,13 +299,8 @@ def main() -> int:
         f"{ours_fixed_K.reprojection_rms_px:.3f} |"
     )
     print(f"| ours, robot noise estimated | refined | {ours_estimated.reprojection_rms_px:.3f} |")
-    print(f"| **ours** (defaults) | refined | **{ours.reprojection_rms_px:.3f}** |")
-    chosen = f"{ours_auto.fit.robot_model if ours_auto.fit else '?'} robot, " + (
-        "intrinsics refined" if ours_auto.intrinsics_refined else "intrinsics held"
-    )
-    print(
-        f'| ours, `robot_noise="auto"` (chose: {chosen}) | | {ours_auto.reprojection_rms_px:.3f} |'
-    )
+    chosen = ours.model_choice.chosen if ours.model_choice else "?"
+    print(f"| **ours** (defaults; chose: {chosen}) | | **{ours.reprojection_rms_px:.3f}** |")
     r_cv = ours.reprojection_rms_px / cv_rms[best]
     r_floor = ours.reprojection_rms_px / floor.chain_rms_px
     print(f"\nours / best OpenCV ({best}): {r_cv:.3f} (target <= 0.98: {verdict(r_cv <= 0.98)})")
@@ -199,26 +311,32 @@ def main() -> int:
     rows = [
         (f"detection, {len(dets)} images, {args.workers} threads, no cache", t_detect, "<= 30"),
         ("intrinsics (calibrateCamera, model auto: 5-fold choice)", t_intr, ""),
-        ("ours after detection (intrinsics, candidates, selection, start, refinement)", t_ours, ""),
+        (
+            "ours after detection (intrinsics, candidates, selection, start, choice, refinement)",
+            t_ours,
+            "",
+        ),
         (f"refinement alone (X, Y, K, dist on {len(corners)} corners)", t_refine, "<= 5"),
-        ('ours with robot_noise="auto" (5-fold choice of 4 models)', t_auto, ""),
+        ("`handeye calibrate --images` end to end, no detection cache", t_cli, "<= 10"),
     ]
     for label, seconds, target in rows:
         print(f"| {label} | {seconds:.2f} | {target} |")
-    print('\n`robot_noise="auto"`: held-out corner RMS (5 folds) of each model\n')
-    print("| model | held-out RMS (px) |")
-    print("|---|---:|")
-    for label, value in auto_choice.items():
-        print(f"| {label} | {value:.3f} |")
+    print_choice(ours)
+    print_uncertainty(ours, G, dets, board)
 
     if args.no_loo:
         return 0
     n = len(dets)
     loo: dict[str, list[np.ndarray]] = {}
+    fixed = {"robot_noise": "fixed", "scale": "fixed"}
     variants: dict[str, dict[str, Any]] = {
-        "ours (defaults: robot fixed, intrinsics refined)": {"refine_intrinsics": True},
-        "ours, intrinsics held": {"refine_intrinsics": False},
-        "ours, robot noise estimated": {"refine_intrinsics": True, "robot_noise": "estimated"},
+        "ours, robot fixed, intrinsics refined": {**fixed, "refine_intrinsics": True},
+        "ours, intrinsics held": {**fixed, "refine_intrinsics": False},
+        "ours, robot noise estimated": {
+            "refine_intrinsics": True,
+            "robot_noise": "estimated",
+            "scale": "fixed",
+        },
     }
     for k in range(n):
         keep = np.arange(n) != k

@@ -15,10 +15,10 @@ On the same detections and the same intrinsics (``calibrate_intrinsics``: ``cv2.
 - OpenCV: ``cv2.solvePnP`` per image, every ``cv2.calibrateHandEye`` method and both
   ``cv2.calibrateRobotWorldHandEye`` methods (eye-to-hand: the camera poses inverted, so that the
   result is X = T_gripper_target, docs/opencv.md);
-- ours: ``calibrate_from_images`` with its defaults (robot fixed, intrinsics refined on the
-  corners), with ``robot_noise="auto"`` (the model chosen by 5-fold prediction of held-out
-  images), with ``robot_noise="estimated"`` (the model of the simulation: white robot noise), and
-  with the intrinsics held.
+- ours: ``calibrate_from_images`` with its defaults (the corner model chosen by held-out images:
+  robot fixed or estimated, intrinsics held or refined, board scale held or estimated), with the
+  robot held fixed (the defaults before), with ``robot_noise="estimated"`` (the model of the
+  simulation: white robot noise), and with the intrinsics held (robot model chosen).
 
 Reported: median and 90th percentile over the sets of the X error against the truth (rotation in
 degrees, translation in mm) per method, and the ratio of ours to the best OpenCV method (the one
@@ -36,7 +36,7 @@ import argparse
 import sys
 import tempfile
 import time
-from collections import defaultdict
+from collections import Counter, defaultdict
 from pathlib import Path
 from typing import Any
 
@@ -56,8 +56,8 @@ HAND_EYE = ("TSAI", "PARK", "HORAUD", "ANDREFF", "DANIILIDIS")
 ROBOT_WORLD = ("SHAH", "LI")
 VARIANTS: dict[str, dict[str, Any]] = {
     "ours": {},
-    'ours, robot_noise="auto"': {"robot_noise": "auto"},
-    'ours, robot_noise="estimated"': {"robot_noise": "estimated"},
+    "ours, robot fixed (the old default)": {"robot_noise": "fixed", "scale": "fixed"},
+    'ours, robot_noise="estimated"': {"robot_noise": "estimated", "scale": "fixed"},
 }
 
 
@@ -119,6 +119,7 @@ def main() -> int:
         board = parse_board(spec)
         for setup in args.setups:
             err: dict[str, list[tuple[float, float]]] = defaultdict(list)
+            chosen: Counter[str] = Counter()
             for seed in range(args.sets):
                 with tempfile.TemporaryDirectory(prefix="handeye-rendered-") as tmp:
                     rs = render_image_set(
@@ -142,9 +143,12 @@ def main() -> int:
                         rs.T_base_gripper, dets, board, setup=setup, intrinsics=known, **options
                     )
                     err[label].append(errors(ours.X, rs.X))
+                    if label == "ours":
+                        choice = ours.model_choice
+                        chosen[choice.chosen if choice else "(one candidate)"] += 1
                 if not args.known_intrinsics:
                     held = calibrate_from_images(
-                        rs.T_base_gripper, dets, board, setup=setup, intrinsics=intr
+                        rs.T_base_gripper, dets, board, setup=setup, intrinsics=intr, scale="fixed"
                     )
                     err["ours, intrinsics held"].append(errors(held.X, rs.X))
                 print(
@@ -153,9 +157,9 @@ def main() -> int:
                     f"TSAI {err['OpenCV TSAI'][-1][0]:.4f} deg {err['OpenCV TSAI'][-1][1]:.3f} mm",
                     file=sys.stderr,
                 )
-            summary.append((spec, setup, err))
+            summary.append((spec, setup, err, chosen))
     print(f"\n({time.perf_counter() - started:.0f} s)\n")
-    for spec, setup, err in summary:
+    for spec, setup, err, chosen in summary:
         print(f"### {spec}, {setup}: X error over {args.sets} sets\n")
         print("| method | rotation median (deg) | p90 | translation median (mm) | p90 |")
         print("|---|---:|---:|---:|---:|")
@@ -177,6 +181,10 @@ def main() -> int:
                 f"- {label} / best OpenCV: rotation {rr:.2f} (vs {best_r}), translation "
                 f"{rt:.2f} (vs {best_t}); target <= 0.5: rotation {verdict(rr)}, translation "
                 f"{verdict(rt)}"
+            )
+        if chosen:
+            print(
+                "\nmodels chosen by ours: " + ", ".join(f"{k} {v}" for k, v in chosen.most_common())
             )
         print()
     return 0

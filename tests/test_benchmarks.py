@@ -55,3 +55,11 @@ def test_big_inputs_quick_runs() -> None:
 def test_scale_benchmark_runs() -> None:
     out = run_benchmark("scale.py", "--smoke")
     assert "| 10 |" in out and "scale='auto' held the scale at 1" in out, out[-2000:]
+
+
+def test_image_adequacy_runs() -> None:
+    pytest.importorskip("cv2")
+    out = run_benchmark(
+        "image_adequacy.py", "--projected", "--pools", "1", "--pool", "8", "--sizes", "8",
+    )  # fmt: skip
+    assert "| 8 | 4 |" in out and "projected corners" in out, out[-2000:]

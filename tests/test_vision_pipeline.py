@@ -293,6 +293,36 @@ def test_kuka_result_has_the_image_fields(kuka_calibration) -> None:
     assert diag["refinement"]["robot_model"] == "fixed" and diag["refinement"]["refine_intrinsics"]
 
 
+def test_kuka_model_choice_adequacy_and_uncertainty(kuka_calibration) -> None:
+    """kuka_2 with the defaults: the corner model is chosen by held-out images (robot fixed,
+    intrinsics refined: the estimated robot predicts held-out images far worse), the model does
+    not fit (the chain's corners scatter 6 times their PnP sigma; the images 100+ times more
+    than the linearised covariance predicts), so the 1-sigma of X is the jackknife over the
+    images: the one-step jackknife, checked here against refits without 3 of the images (the
+    whole check, 28 refits: benchmarks/real_data.py)."""
+    from handeye.estimation.reprojection import _refit_without, leave_one_image_out
+
+    cal = kuka_calibration
+    choice = cal.model_choice
+    assert choice is not None and choice.chosen == "robot fixed, intrinsics refined"
+    table = choice.held_out_rms_px
+    assert table["robot estimated, intrinsics refined"] > 1.3 * table[choice.chosen]
+    assert cal.adequacy is not None and not cal.adequacy.adequate and cal.adequacy.ratio > 3
+    u = cal.calibration.uncertainty
+    assert u is not None and u.kind == "jackknife" and u.over == "images" and u.statistic > 50
+    assert any("does not fit" in w for w in cal.warnings)
+    sd, lin = np.sqrt(np.diag(cal.covariance_X)), np.sqrt(np.diag(u.linearised_X))
+    assert np.all(sd > 2.5 * lin)  # the linearised sigma is 3-18 times too small here
+    assert np.degrees(sd[:3]).max() < 0.5 and 1e3 * sd[3:].max() < 2.0
+    held = leave_one_image_out(cal.fit)
+    spread = np.std(held.steps[:, :6], axis=0)
+    problem, solution = cal.fit.problem, cal.fit.solution
+    for v in (0, 13, 27):
+        step, squared = _refit_without(problem, solution, v)
+        assert np.all(np.abs(held.steps[v, :6] - step[:6]) <= 0.15 * spread)
+        assert held.squared_px[v] == pytest.approx(squared, rel=0.02)
+
+
 def test_kuka_wrong_robot_pose_is_left_out(kuka_calibration, kuka_robot, kuka_detections):
     G = kuka_robot.copy()
     G[5] = G[5] @ transform_from(matrix_from_rotvec([0.0, 0.05, 0.0]), [0.0, 0.0, 0.0])
