@@ -482,12 +482,50 @@ def _scale(cal: Calibration) -> list[Item]:
     ]
 
 
+def _corner_adequacy(result: CalibrationResult) -> list[Item]:
+    """From images: the corners through the chain against the model's prediction from their
+    PnP fit, and the corner model chosen by held-out images."""
+    a, choice = getattr(result, "adequacy", None), getattr(result, "model_choice", None)
+    if a is None:
+        return []
+    detail = (
+        f"Through the robot chain the corners scatter {number(a.chain_sigma_px, 3)} px "
+        f"(1\u03c3, {a.dof_chain} degrees of freedom); the model predicts "
+        f"{number(a.predicted_sigma_px, 3)} px from the images' own PnP fit "
+        f"({number(a.pnp_sigma_px, 3)} px, {a.dof_pnp} degrees of freedom): ratio "
+        f"{number(a.ratio, 3)}, bound {number(a.bound, 3)}."
+    )
+    if choice is not None:
+        rows = "".join(
+            f"<tr><td>{esc(k)}</td><td>{number(v, 3)}</td></tr>"
+            for k, v in choice.held_out_rms_px.items()
+        )
+        detail += (
+            f"<p>Corner model: {esc(choice.chosen)} ({esc(choice.why)}).</p>"
+            f"<table><tr><th>candidate</th><th>held-out RMS (px)</th></tr>{rows}</table>"
+        )
+    if a.adequate:
+        return [Item("ok", "The corner model fits the corners", detail, key="corner-adequacy")]
+    return [
+        Item(
+            "warn",
+            "The corner model does not fit the corners",
+            detail,
+            "the robot or the camera has an error the model lacks (robot kinematics, a board "
+            "size or focal length off): the 1\u03c3 are the jackknife's when the images scatter "
+            "more than the model predicts",
+            "corner-adequacy",
+        )
+    ]
+
+
 def diagnostic_items(result: CalibrationResult, band: Band | None) -> list[Item]:
     """The diagnostics of a result, in reading order."""
     cal = result.calibration
     return [
         *_precision_items(result),
         *_adequacy(cal),
+        *_corner_adequacy(result),
         *_scale(cal),
         *_doctor(cal),
         *_outliers(cal),
