@@ -526,16 +526,17 @@ class HeldOutImages:
         return math.sqrt(float(np.sum(self.squared_px)) / max(int(np.sum(self.counts)), 1))
 
 
-#: A one-step change ``d_v`` with ``d_v^T S d_v`` beyond this (the whole data's information) is
-#: beyond the step's linear range: that image is refitted instead.
-LOO_TRUST = 4.0
+#: An image whose one-step held-out RMS is beyond this many times its RMS in the fit is beyond
+#: the step's linear range (a direction the image alone determined): it is refitted instead.
+LOO_TRUST = 5.0
 
 
 def leave_one_image_out(fit: ReprojectionFit, *, exact: bool = False) -> HeldOutImages:
     """The leave-one-image-out changes and held-out errors of a fit (:class:`HeldOutImages`):
     one Gauss-Newton step from the optimum (O(n) batched solves, no refit), except for the
-    images whose step is beyond its linear range (``d_v^T S d_v > LOO_TRUST``), which are
-    refitted without them from the optimum; with ``exact``, every image is refitted."""
+    images whose step is beyond its linear range (a held-out RMS beyond ``LOO_TRUST`` times the
+    image's RMS in the fit), which are refitted without them from the optimum; with ``exact``,
+    every image is refitted."""
     problem, sol = fit.problem, fit.solution
     if problem is None or sol is None:
         raise ValueError("the fit keeps no problem to leave images out of")
@@ -562,8 +563,10 @@ def leave_one_image_out(fit: ReprojectionFit, *, exact: bool = False) -> HeldOut
     squared = np.asarray(
         np.bincount(corners.image, weights=np.sum(err * err, axis=1), minlength=n), dtype=float
     )
-    size = np.einsum("vi,ij,vj->v", steps, sol.reduced.S, steps)
-    redo = np.arange(n) if exact else np.flatnonzero(~(size <= LOO_TRUST))
+    fitted = np.bincount(corners.image, weights=np.sum(ev.rows**2, axis=1), minlength=n)
+    fitted = fitted * problem.sigma[0] ** 2
+    beyond = ~(squared <= LOO_TRUST**2 * fitted + 1e-12)  # NaN too
+    redo = np.arange(n) if exact else np.flatnonzero(beyond)
     for v in redo:  # a few images: a refit each
         steps[v], squared[v] = _refit_without(problem, sol, int(v))
     return HeldOutImages(steps, squared, np.bincount(corners.image, minlength=n).astype(np.int64))
