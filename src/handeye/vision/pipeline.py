@@ -682,14 +682,15 @@ def _refine(
         adequacy,
         uncertainty,
         choice,
-        _scale_record(fit, scale, choice),
+        _scale_record(fit, scale, choice, covariance),
     )
 
 
 def _scale_record(
-    fit: ReprojectionFit, scale: str, choice: ModelChoice | None
+    fit: ReprojectionFit, scale: str, choice: ModelChoice | None, covariance: Array
 ) -> ScaleEstimate | None:
-    """The board scale of the result (None with ``scale="fixed"``)."""
+    """The board scale of the result (None with ``scale="fixed"``), its 1-sigma from the
+    covariance the result reports (the last global parameter)."""
     if scale == "fixed":
         return None
     if fit.scale_estimated:
@@ -698,7 +699,8 @@ def _scale_record(
             if scale == "estimate"
             else "it predicts the held-out images better (model_selection)"
         )
-        return ScaleEstimate(fit.scale, fit.scale_std, "estimated", reason)
+        std = float(np.sqrt(max(covariance[-1, -1], 0.0)))
+        return ScaleEstimate(fit.scale, std, "estimated", reason)
     reason = "held at 1: estimating it does not predict the held-out images better"
     if choice is None:
         reason = "held at 1: too few images to choose the model by held-out images"
