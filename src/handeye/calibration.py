@@ -40,6 +40,7 @@ from handeye.records import (
 from handeye.result import Calibration, Frames
 from handeye.solvers.daniilidis import DEFAULT_MIN_ROTATION, degeneracy_error, solve_motions
 from handeye.solvers.registry import AUTO, Method
+from handeye.streams import Stream, StreamOptions, TimeOffset, calibrate_streams
 
 __all__ = [
     "FAILED_INLIER_SHARE",
@@ -105,6 +106,10 @@ def calibrate(
     fix_conventions: bool = False,
     seed: int = 0,
     force: bool = False,
+    time_offset: TimeOffset | None = None,
+    robot_stamps: npt.ArrayLike | None = None,
+    camera_stamps: npt.ArrayLike | None = None,
+    stream: StreamOptions | None = None,
 ) -> Calibration:
     """Calibrate X and Y from robot poses and camera poses.
 
@@ -146,6 +151,13 @@ def calibrate(
     force:
         ``auto`` only: return a failed fit (:func:`fit_failure`) with a warning instead of
         raising :class:`~handeye.errors.CalibrationFailedError`.
+    time_offset, robot_stamps, camera_stamps, stream:
+        Continuous streams (:mod:`handeye.streams`): with ``robot_stamps`` (n,) and
+        ``camera_stamps`` (m,) the poses are two streams of their own lengths, and
+        ``time_offset`` is ``"auto"`` (estimated, with its 1-sigma) or the robot clock minus
+        the camera clock in seconds (default 0): the robot stream is interpolated at each
+        camera stamp plus the offset, keyframes are selected, and the result carries
+        ``time_alignment``. ``stream``: the options (:class:`~handeye.streams.StreamOptions`).
 
     Rotation blocks off orthonormal by at most :data:`~handeye.validation.REPAIR_ATOL` (printed
     matrices) are replaced by the nearest rotation, with a warning in the result.
@@ -174,6 +186,26 @@ def calibrate(
     checked_loss = check_loss(loss)
     if method != AUTO:
         solvers.get(method)
+    if time_offset is not None or robot_stamps is not None or camera_stamps is not None:
+        if robot_stamps is None or camera_stamps is None:
+            raise InputError("time_offset needs the streams' robot_stamps and camera_stamps")
+        calibration = calibrate_streams(
+            Stream.checked(robot_stamps, T_base_gripper, "T_base_gripper"),
+            Stream.checked(camera_stamps, T_cam_target, "T_cam_target"),
+            setup=setup,
+            time_offset=0.0 if time_offset is None else time_offset,
+            calibrate_poses=calibrate_poses,
+            options=stream,
+            method=method,
+            pairing=cast(Pairing, pairing),
+            frames=frames,
+            noise=_noise_in_range(noise.checked()) if noise else None,
+            loss=checked_loss,
+            strict=strict,
+            fix_conventions=fix_conventions,
+            seed=seed,
+        )
+        return _judged(calibration, force)
     calibration = calibrate_poses(
         Poses.checked(T_base_gripper, T_cam_target, setup),
         method=method,

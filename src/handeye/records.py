@@ -192,3 +192,49 @@ def jsonable(value: Any) -> Any:
     if isinstance(value, np.generic):
         return value.item()
     return value
+
+
+@dataclass(frozen=True)
+class TimeAlignment:
+    """How a robot stream and a camera stream were aligned in time (:mod:`handeye.streams`).
+
+    ``time_offset_s`` is the robot clock minus the camera clock (the robot pose of the camera
+    sample stamped ``t`` is the robot stream at ``t + time_offset_s``; a camera latency ``L``
+    gives ``-L``), ``time_offset_std_s`` its 1-sigma (None when given). ``mode`` is ``"given"`` or
+    ``"auto"`` (then ``coarse_offset_s`` and ``correlation`` of the cross-correlation, the
+    ``search_range_s`` and the samples that served the refinement). ``samples`` counts the camera
+    samples and where they went; ``keyframes`` says what was selected and why
+    (:class:`handeye.keyframes.KeyframeSelection`) and ``keyframe_stamps`` when (camera clock).
+    ``timeline`` holds the speed curves for the report (not in the JSON).
+    """
+
+    mode: Literal["given", "auto"]
+    time_offset_s: float
+    time_offset_std_s: float | None
+    samples: Mapping[str, int | float]
+    keyframes: Mapping[str, int | float]
+    keyframe_stamps: Array
+    coarse_offset_s: float | None = None
+    correlation: float | None = None
+    search_range_s: float | None = None
+    timeline: Mapping[str, Array] = field(default_factory=dict, repr=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The top-level keys ``time_offset_s``, ``time_offset_std_s`` and ``time_alignment``."""
+        details: dict[str, Any] = {
+            "mode": self.mode,
+            "sign": "robot clock minus camera clock: the robot pose of the camera sample "
+            "stamped t is the robot stream at t + time_offset_s",
+            "samples": dict(self.samples),
+            "keyframes": dict(self.keyframes),
+            "keyframe_stamps": self.keyframe_stamps.tolist(),
+        }
+        if self.mode == "auto":
+            details["coarse_offset_s"] = self.coarse_offset_s
+            details["correlation"] = self.correlation
+            details["search_range_s"] = self.search_range_s
+        return {
+            "time_offset_s": self.time_offset_s,
+            "time_offset_std_s": self.time_offset_std_s,
+            "time_alignment": jsonable(details),
+        }

@@ -22,6 +22,7 @@ from handeye.records import (
     Observability,
     Refinement,
     Screening,
+    TimeAlignment,
     jsonable,
 )
 
@@ -111,6 +112,9 @@ class Calibration:
         The noise levels of the fit (``auto``), else None.
     refinement:
         The maximum-likelihood fit (``auto``), else None.
+    time_alignment:
+        How a robot stream and a camera stream were aligned in time (:mod:`handeye.streams`),
+        else None.
     """
 
     X: Array
@@ -131,6 +135,7 @@ class Calibration:
     observability: Observability | None = field(default=None, repr=False)
     noise: NoiseLevels | None = field(default=None, repr=False)
     refinement: Refinement | None = field(default=None, repr=False)
+    time_alignment: TimeAlignment | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "warnings", tuple(self.warnings))
@@ -207,6 +212,7 @@ class Calibration:
             "inliers": self.inliers.tolist(),
             "diagnostics": self.diagnostics,
             "warnings": list(self.warnings),
+            **(self.time_alignment.to_dict() if self.time_alignment is not None else {}),
         }
 
     def __repr__(self) -> str:

@@ -31,7 +31,7 @@ from handeye.geometry.quaternion import (
 )
 from handeye.geometry.se3 import transform_from
 
-__all__ = ["interpolate_transforms", "slerp"]
+__all__ = ["PoseTrajectory", "interpolate_transforms", "slerp"]
 
 Array = NDArray[np.float64]
 
@@ -85,7 +85,11 @@ def slerp(q0: npt.ArrayLike, q1: npt.ArrayLike, alpha: npt.ArrayLike) -> Array:
 
 
 def interpolate_transforms(
-    stamps: npt.ArrayLike, T: npt.ArrayLike, query_stamps: npt.ArrayLike
+    stamps: npt.ArrayLike,
+    T: npt.ArrayLike,
+    query_stamps: npt.ArrayLike,
+    *,
+    max_gap: float | None = None,
 ) -> tuple[Array, NDArray[np.bool_]]:
     r"""Rigid transforms of a time series, interpolated at query times; no extrapolation.
 
@@ -108,13 +112,18 @@ def interpolate_transforms(
         The samples ``T_a_b(stamps[k])``.
     query_stamps : array_like, shape (...)
         Times to interpolate at, in the unit of ``stamps``.
+    max_gap : float, optional
+        Never interpolate across a gap: a query strictly inside an interval
+        ``stamps[k+1] - stamps[k] > max_gap`` is not valid (a query equal to a stamp always is).
+        Default: no limit.
 
     Returns
     -------
     T_q : ndarray, shape (..., 4, 4)
         The interpolated transforms; NaN where ``valid`` is False.
     valid : ndarray of bool, shape (...)
-        True where ``stamps[0] <= t <= stamps[-1]`` (False for NaN queries).
+        True where ``stamps[0] <= t <= stamps[-1]`` (False for NaN queries) and, with
+        ``max_gap``, not inside a longer gap.
 
     Raises
     ------
@@ -144,6 +153,8 @@ def interpolate_transforms(
     span = s[k1] - s[k]
     alpha = np.divide(t - s[k], span, out=np.zeros_like(t), where=span > 0)
     valid = (t >= s[0]) & (t <= s[-1])
+    if max_gap is not None:
+        valid &= (span <= max_gap) | (t == s[k]) | (t == s[k1])
 
     q = quat_from_matrix(T[:, :3, :3])
     R = matrix_from_quat(slerp(q[k], q[k1], alpha))
@@ -151,3 +162,78 @@ def interpolate_transforms(
     T_q = transform_from(R, p)
     T_q[~valid] = np.nan
     return T_q, valid
+
+
+class PoseTrajectory:
+    r"""A stamped pose stream ``T_a_b(t)``, interpolated (slerp and linear translation, as
+    :func:`interpolate_transforms`) and differentiated, its per-interval quantities computed
+    once: for repeated queries (a time offset fitted by least squares queries it at every step).
+
+    On the interval ``[s_k, s_{k+1}]`` of length ``h_k`` the path is
+    ``R(t) = R_k exp(alpha [w_k]), p(t) = p_k + alpha (p_{k+1} - p_k)``,
+    ``alpha = (t - s_k) / h_k``, ``w_k = log(R_k^T R_{k+1})`` (short arc): its body angular
+    velocity ``omega_k = w_k / h_k`` (``R(t + d) = R(t) exp([omega_k] d)``) and its linear velocity
+    ``v_k = (p_{k+1} - p_k) / h_k`` are constant on the interval.
+
+    Parameters
+    ----------
+    stamps : array_like, shape (n,)
+        Strictly increasing times, at least two (checked as by :func:`interpolate_transforms`).
+    T : array_like, shape (n, 4, 4)
+        The samples.
+    """
+
+    def __init__(self, stamps: npt.ArrayLike, T: npt.ArrayLike) -> None:
+        s = np.asarray(stamps, dtype=np.float64)
+        T = np.asarray(T, dtype=np.float64)
+        interpolate_transforms(s, T, s[:0] if s.ndim == 1 else s)  # the checks, nothing computed
+        if len(s) < 2:
+            raise InputError(f"a trajectory needs at least two samples; got {len(s)}")
+        self.stamps = s
+        self.T = T
+        q = quat_from_matrix(T[:, :3, :3])
+        rel = quat_multiply(quat_conjugate(q[:-1]), q[1:])
+        rel = np.where(rel[:, :1] < 0.0, -rel, rel)  # the short arc
+        self._q = q
+        self._log = rotvec_from_quat(rel)  # (n-1, 3) w_k
+        self.intervals = np.diff(s)  # (n-1,) h_k
+        self._dp = np.diff(T[:, :3, 3], axis=0)
+
+    def __len__(self) -> int:
+        return len(self.stamps)
+
+    @property
+    def span(self) -> tuple[float, float]:
+        """``(first stamp, last stamp)``."""
+        return float(self.stamps[0]), float(self.stamps[-1])
+
+    def interval(self, t: npt.ArrayLike) -> tuple[NDArray[np.int64], Array]:
+        """The interval ``k`` of each query (clamped to the first and last) and ``alpha``
+        (not clamped: outside the span it extrapolates)."""
+        t = np.asarray(t, dtype=np.float64)
+        k = np.clip(np.searchsorted(self.stamps, t, side="right") - 1, 0, len(self.stamps) - 2)
+        return k, (t - self.stamps[k]) / self.intervals[k]
+
+    def valid(self, t: npt.ArrayLike, max_gap: float | None = None) -> NDArray[np.bool_]:
+        """Queries within the span and, with ``max_gap``, not strictly inside a longer gap."""
+        t = np.asarray(t, dtype=np.float64)
+        ok = (t >= self.stamps[0]) & (t <= self.stamps[-1])
+        if max_gap is not None:
+            k, alpha = self.interval(t)
+            ok &= (self.intervals[k] <= max_gap) | (alpha <= 0.0) | (alpha >= 1.0)
+        return ok
+
+    def at(self, t: npt.ArrayLike) -> Array:
+        """The poses (..., 4, 4) at ``t``, clamped to the span (check :meth:`valid` first)."""
+        t = np.clip(np.asarray(t, dtype=np.float64), self.stamps[0], self.stamps[-1])
+        k, alpha = self.interval(t)
+        q = quat_multiply(self._q[k], quat_from_rotvec(alpha[..., None] * self._log[k]))
+        p = self.T[k, :3, 3] + alpha[..., None] * self._dp[k]
+        return transform_from(matrix_from_quat(q), p)
+
+    def velocity(self, t: npt.ArrayLike) -> tuple[Array, Array]:
+        """Body angular velocity ``omega`` (..., 3) (rad per unit of time, in frame b) and linear
+        velocity ``v`` (..., 3) (in frame a) of the interval of each query."""
+        k, _ = self.interval(np.clip(np.asarray(t, dtype=np.float64), *self.span))
+        h = self.intervals[k][..., None]
+        return self._log[k] / h, self._dp[k] / h
