@@ -69,6 +69,10 @@ IntArray = NDArray[np.int64]
 TimeOffset = Literal["auto"] | float
 #: Default ``max_gap``: this many median periods of the robot stream.
 GAP_PERIODS = 4.0
+#: The robot stream is smoothed (:class:`~handeye.geometry.interpolation.PoseTrajectory`) with a
+#: Gaussian kernel of this many median periods, and at least :data:`SMOOTHING_FLOOR_S` seconds.
+SMOOTHING_PERIODS = 1.5
+SMOOTHING_FLOOR_S = 0.005
 
 
 @dataclass(frozen=True)
@@ -272,8 +276,10 @@ def calibrate_streams(
     setup = check_setup(setup)
     offset = check_time_offset(time_offset)
     opts = (options or StreamOptions()).checked()
-    trajectory = PoseTrajectory(robot.stamps, robot.poses)
-    max_gap = opts.max_gap_s or GAP_PERIODS * float(np.median(trajectory.intervals))
+    period = float(np.median(np.diff(robot.stamps)))
+    smoothing = max(SMOOTHING_PERIODS * period, SMOOTHING_FLOOR_S)
+    trajectory = PoseTrajectory(robot.stamps, robot.poses, smoothing=smoothing)
+    max_gap = opts.max_gap_s or GAP_PERIODS * period
     speeds = sample_angular_speeds(camera.stamps, camera.poses)
     repairs = (*robot.repairs, *camera.repairs)
 

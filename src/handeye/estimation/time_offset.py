@@ -10,8 +10,9 @@ after exposure) gives ``dt = -L``; a robot clock ahead of the camera's by ``c`` 
 Coarse. The angular speed ``|omega(t)|`` of a rigid body is the same in every frame attached to
 it, ``R_C(t) = R_X^T R_G(t)^T R_Y`` has the speed of ``R_G``, so the two streams' speeds agree
 up to the offset and noise, whatever X is. Each stream's speed is taken over a common step ``h``
-(the longer of the two median sample periods), ``|log(R(t)^T R(t + h))| / h`` at ``t + h/2``,
-on a grid of spacing ``h/4``; the normalised cross-correlation (Pearson's r over the overlap)
+(the longer of the two median sample periods, at least :data:`MIN_STEP_S`),
+``|log(R(t)^T R(t + h))| / h`` at ``t + h/2``, on a grid of spacing ``h/4``; the
+normalised cross-correlation (Pearson's r over the overlap)
 
 .. math:: \rho(L) = \operatorname{corr}_j\big(|\omega_c(\tau_j)|, |\omega_r(\tau_j + L)|\big)
 
@@ -90,6 +91,12 @@ MIN_SPEED_SPREAD_DEG_S = 2.0
 MIN_CORRELATION = 0.3
 #: A lag is scored only where the streams overlap for at least this share of the shorter one.
 MIN_OVERLAP_SHARE = 0.5
+#: The shortest step of the speed curves, seconds (a shorter one is mostly noise).
+MIN_STEP_S = 0.05
+#: The robot's noise levels in the refinement are at least this share of the camera's: REML
+#: cannot always separate the two rotation levels and may return a robot level near zero, whose
+#: weights make the fit stiff (tiny steps); a floor of a tenth adds 1% to the camera's variance.
+ROBOT_NOISE_FLOOR = 0.1
 #: Rounds of (noise levels, inlier test, fit) of the refinement.
 REFINE_ROUNDS = 2
 
@@ -187,7 +194,7 @@ def coarse_time_offset(
     """
     if not (np.isfinite(search_s) and search_s > 0):
         raise InputError(f"the search range must be a positive number of seconds, got {search_s}")
-    step = max(_median_interval(robot), _median_interval(camera))
+    step = max(_median_interval(robot), _median_interval(camera), MIN_STEP_S)
     spacing = step / 4.0
     rc = angular_speed_curve(robot, step, spacing, robot_max_gap)
     cc = angular_speed_curve(camera, step, spacing, camera_max_gap)
@@ -293,6 +300,16 @@ class OffsetFit:
     message: str
 
 
+def _floored(model: NoiseModel) -> NoiseModel:
+    """``model`` with the robot's levels at least :data:`ROBOT_NOISE_FLOOR` of the camera's."""
+    return NoiseModel(
+        max(model.robot_rotation, ROBOT_NOISE_FLOOR * model.camera_rotation),
+        max(model.robot_translation, ROBOT_NOISE_FLOOR * model.camera_translation),
+        model.camera_rotation,
+        model.camera_translation,
+    )
+
+
 def _inlier_bound(n: int) -> float:
     """The bound of the model-based inlier test with estimated levels (as
     :func:`handeye.calibration.inlier_bound`): ``6 F_0.999(6, 6n - 15)``."""
@@ -318,7 +335,8 @@ def fit_time_offset(
     samples at ``stamps`` (whose ``stamps + dt`` stay inside the robot stream).
 
     :data:`REFINE_ROUNDS` rounds of: the noise levels at the current estimate (given, or REML,
-    :func:`~handeye.estimation.noise.estimate_noise`), the model-based inlier test on every
+    :func:`~handeye.estimation.noise.estimate_noise`, the robot's levels floored at
+    :data:`ROBOT_NOISE_FLOOR` of the camera's), the model-based inlier test on every
     sample, the fit on the inliers. ``fixed`` (k, 12): gauge directions of X and Y held fixed.
     """
     n = len(stamps)
@@ -329,7 +347,8 @@ def fit_time_offset(
     for _ in range(REFINE_ROUNDS):
         Gt = robot.at(stamps + dt)
         if noise is None:
-            model = estimate_noise(Gt[inliers], T_cam_target[inliers], X, Y, setup=setup).model
+            estimate = estimate_noise(Gt[inliers], T_cam_target[inliers], X, Y, setup=setup)
+            model = _floored(estimate.model)
         assert model is not None
         d2 = chain_mahalanobis(Gt, T_cam_target, X, Y, setup=setup, noise=model)
         tested = d2 <= _inlier_bound(int(inliers.sum()))

@@ -165,15 +165,31 @@ def interpolate_transforms(
 
 
 class PoseTrajectory:
-    r"""A stamped pose stream ``T_a_b(t)``, interpolated (slerp and linear translation, as
-    :func:`interpolate_transforms`) and differentiated, its per-interval quantities computed
-    once: for repeated queries (a time offset fitted by least squares queries it at every step).
+    r"""A stamped pose stream ``T_a_b(t)``, interpolated and differentiated, its per-interval
+    quantities computed once: for repeated queries (a time offset fitted by least squares
+    queries it at every step).
 
-    On the interval ``[s_k, s_{k+1}]`` of length ``h_k`` the path is
+    Interpolation (``smoothing=None``). On the interval ``[s_k, s_{k+1}]`` of length ``h_k``
+    the path is that of :func:`interpolate_transforms`,
     ``R(t) = R_k exp(alpha [w_k]), p(t) = p_k + alpha (p_{k+1} - p_k)``,
-    ``alpha = (t - s_k) / h_k``, ``w_k = log(R_k^T R_{k+1})`` (short arc): its body angular
-    velocity ``omega_k = w_k / h_k`` (``R(t + d) = R(t) exp([omega_k] d)``) and its linear velocity
-    ``v_k = (p_{k+1} - p_k) / h_k`` are constant on the interval.
+    ``alpha = (t - s_k) / h_k``, ``w_k = log(R_k^T R_{k+1})`` (short arc), with the body angular
+    velocity ``omega_k = w_k / h_k`` (``R(t + d) = R(t) exp([omega_k] d)``) and the linear
+    velocity ``v_k = (p_{k+1} - p_k) / h_k``, constant on the interval.
+
+    Smoothing (``smoothing=sigma``, seconds). A dense, noisy stream interpolated piecewise
+    linearly has a kink at every sample and velocities made mostly of noise (0.02 deg of noise
+    at 1 kHz is 28 deg/s of noise in ``omega_k``). With ``sigma`` the pose at ``t`` is a local
+    linear regression on the samples around it, Gaussian weights
+    ``u_k = exp(-(s_k - t)^2 / (2 sigma^2))`` over ``|s_k - t| <= 3 sigma``, in the tangent space
+    of the nearest sample ``c``: with ``phi_k = log(R_c^T R_k)``,
+
+    .. math:: (a, b) = \arg\min \sum_k u_k \,|y_k - a - b (s_k - t)|^2
+
+    for ``y_k = phi_k`` and for ``y_k = p_k``; then ``R(t) = R_c exp([a_phi])``, ``p(t) = a_p``,
+    ``omega = b_phi``, ``v = b_p`` (``omega`` to first order in ``|a_phi|``, a few samples' worth of
+    rotation). It is smooth in ``t`` for ``sigma`` above a sample period, averages the noise of
+    about ``3.5 sigma / h`` samples, and is unbiased for a linear motion; its bias for a curved
+    one is about ``sigma^2 / 2`` times the second derivative.
 
     Parameters
     ----------
@@ -181,16 +197,23 @@ class PoseTrajectory:
         Strictly increasing times, at least two (checked as by :func:`interpolate_transforms`).
     T : array_like, shape (n, 4, 4)
         The samples.
+    smoothing : float, optional
+        The kernel's ``sigma`` in the unit of ``stamps``; default None (interpolation).
     """
 
-    def __init__(self, stamps: npt.ArrayLike, T: npt.ArrayLike) -> None:
+    def __init__(
+        self, stamps: npt.ArrayLike, T: npt.ArrayLike, *, smoothing: float | None = None
+    ) -> None:
         s = np.asarray(stamps, dtype=np.float64)
         T = np.asarray(T, dtype=np.float64)
         interpolate_transforms(s, T, s[:0] if s.ndim == 1 else s)  # the checks, nothing computed
         if len(s) < 2:
             raise InputError(f"a trajectory needs at least two samples; got {len(s)}")
+        if smoothing is not None and not (np.isfinite(smoothing) and smoothing > 0):
+            raise InputError(f"smoothing must be a positive number, got {smoothing!r}")
         self.stamps = s
         self.T = T
+        self.smoothing = smoothing
         q = quat_from_matrix(T[:, :3, :3])
         rel = quat_multiply(quat_conjugate(q[:-1]), q[1:])
         rel = np.where(rel[:, :1] < 0.0, -rel, rel)  # the short arc
@@ -198,6 +221,10 @@ class PoseTrajectory:
         self._log = rotvec_from_quat(rel)  # (n-1, 3) w_k
         self.intervals = np.diff(s)  # (n-1,) h_k
         self._dp = np.diff(T[:, :3, 3], axis=0)
+        if smoothing is not None:
+            # samples within 3 sigma, with room for a locally denser stream (jitter)
+            self._half = int(np.ceil(3.0 * smoothing / (0.6 * float(np.median(self.intervals)))))
+            self._half += 1
 
     def __len__(self) -> int:
         return len(self.stamps)
@@ -225,15 +252,44 @@ class PoseTrajectory:
 
     def at(self, t: npt.ArrayLike) -> Array:
         """The poses (..., 4, 4) at ``t``, clamped to the span (check :meth:`valid` first)."""
-        t = np.clip(np.asarray(t, dtype=np.float64), self.stamps[0], self.stamps[-1])
-        k, alpha = self.interval(t)
-        q = quat_multiply(self._q[k], quat_from_rotvec(alpha[..., None] * self._log[k]))
-        p = self.T[k, :3, 3] + alpha[..., None] * self._dp[k]
-        return transform_from(matrix_from_quat(q), p)
+        return self._evaluate(t)[0]
 
     def velocity(self, t: npt.ArrayLike) -> tuple[Array, Array]:
         """Body angular velocity ``omega`` (..., 3) (rad per unit of time, in frame b) and linear
-        velocity ``v`` (..., 3) (in frame a) of the interval of each query."""
-        k, _ = self.interval(np.clip(np.asarray(t, dtype=np.float64), *self.span))
+        velocity ``v`` (..., 3) (in frame a) at ``t`` (clamped to the span)."""
+        _, omega, v = self._evaluate(t)
+        return omega, v
+
+    def _evaluate(self, t: npt.ArrayLike) -> tuple[Array, Array, Array]:
+        t = np.clip(np.asarray(t, dtype=np.float64), self.stamps[0], self.stamps[-1])
+        if self.smoothing is not None:
+            return self._smoothed(t)
+        k, alpha = self.interval(t)
+        q = quat_multiply(self._q[k], quat_from_rotvec(alpha[..., None] * self._log[k]))
+        p = self.T[k, :3, 3] + alpha[..., None] * self._dp[k]
         h = self.intervals[k][..., None]
-        return self._log[k] / h, self._dp[k] / h
+        return transform_from(matrix_from_quat(q), p), self._log[k] / h, self._dp[k] / h
+
+    def _smoothed(self, t: Array) -> tuple[Array, Array, Array]:
+        """The local linear regression of the class docstring, batched over the queries and a
+        window of ``2 half + 1`` samples around the nearest one."""
+        assert self.smoothing is not None
+        n = len(self.stamps)
+        k, alpha = self.interval(t)
+        c = np.where(alpha > 0.5, k + 1, k)  # the nearest sample
+        idx = c[..., None] + np.arange(-self._half, self._half + 1)
+        inside = (idx >= 0) & (idx < n)
+        idx = np.clip(idx, 0, n - 1)
+        tau = self.stamps[idx] - t[..., None]
+        u = np.where(inside, np.exp(-0.5 * (tau / self.smoothing) ** 2), 0.0)
+        rel = quat_multiply(quat_conjugate(self._q[c])[..., None, :], self._q[idx])
+        rel = np.where(rel[..., :1] < 0.0, -rel, rel)
+        y = np.concatenate([rotvec_from_quat(rel), self.T[idx, :3, 3]], axis=-1)
+        s0, s1, s2 = u.sum(-1), (u * tau).sum(-1), (u * tau**2).sum(-1)
+        y0 = np.einsum("...k,...kj->...j", u, y)
+        y1 = np.einsum("...k,...kj->...j", u * tau, y)
+        det = (s0 * s2 - s1**2)[..., None]
+        a = (s2[..., None] * y0 - s1[..., None] * y1) / det
+        b = (s0[..., None] * y1 - s1[..., None] * y0) / det
+        q = quat_multiply(self._q[c], quat_from_rotvec(a[..., :3]))
+        return transform_from(matrix_from_quat(q), a[..., 3:]), b[..., :3], b[..., 3:]
