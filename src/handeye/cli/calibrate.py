@@ -32,6 +32,7 @@ from handeye.cli.detect import (
     detect_with_progress,
     read_robot,
 )
+from handeye.cli.streams import add_stream_arguments, run_streams
 from handeye.diagnostics.doctor import convention_error
 from handeye.errors import CalibrationFailedError, ConventionError, InputError
 from handeye.estimation.model import LOSSES
@@ -47,6 +48,7 @@ examples:
   handeye calibrate --bag session.bag --robot-frames base_link:tool0 \\
                     --camera-topic /marker/pose --json
   handeye calibrate --robot r.csv --camera c.csv --method tsai   # a closed form, no refinement
+  handeye calibrate --robot tf.tum --camera marker.tum --time-offset auto   # two streams
   handeye calibrate --robot r.csv --camera c.csv --export urdf=camera_joint.urdf \\
                     --frames base_link,tool0,camera_link,board
   handeye calibrate --robot RobotPosesVec.txt --images kuka_2/ --board chessboard:17x24:0.015 \\
@@ -70,6 +72,7 @@ def add_parser(commands: Any) -> None:
     add_input_arguments(p)
     add_image_arguments(p)
     add_calibration_arguments(p, solvers.names())
+    add_stream_arguments(p)
     add_output_arguments(p)
     p.set_defaults(run=run)
 
@@ -208,6 +211,8 @@ def run(args: argparse.Namespace) -> int:
     check_outputs(outputs, [args.robot, args.camera, args.bag, args.images, args.intrinsics])
     noise = noise_from(args.noise)
     frames = frames_from(args.frames, args.setup)
+    if args.time_offset is not None:
+        return run_streams(args, exports, noise, frames)
     if args.images or args.board:
         return run_images(args, exports, noise, frames)
     inputs = read_inputs(args)

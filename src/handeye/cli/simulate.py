@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from handeye.cli.common import noise_levels, nonnegative_int, positive_int
+from handeye.cli.streams import add_stream_simulation_arguments, run_stream_simulation
 from handeye.errors import InputError
 from handeye.io.formats import DEFAULT_SUFFIX, FORMATS
 
@@ -16,6 +17,7 @@ examples:
   handeye simulate -o sim/                      # sim/robot.csv, sim/camera.csv, sim/truth.json
   handeye simulate -o sim/ --poses 30 --format tum --setup eye-to-hand --outliers 0.1
   handeye simulate -o sim/ --noise 0.02,0.2,0.1,1.0 --units mm --seed 7
+  handeye simulate -o streams/ --stream --format tum --robot-rate 500 --time-offset -0.08
 """
 
 
@@ -47,6 +49,7 @@ def add_parser(commands: Any) -> None:
     p.add_argument("--units", choices=("m", "mm"), default="m", help="translation units to write")
     p.add_argument("--stamps", action="store_true", help="write stamps (always for tum)")
     p.add_argument("--seed", type=nonnegative_int, default=0)
+    add_stream_simulation_arguments(p)
     p.set_defaults(run=run)
 
 
@@ -57,6 +60,8 @@ def run(args: argparse.Namespace) -> int:
     from handeye.sim import Noise, simulate
 
     levels = noise_levels(args.noise, zero=True)
+    if args.stream:
+        return run_stream_simulation(args, levels)
     if not 0.0 <= args.outliers < 1.0:
         raise InputError(f"--outliers: expected a fraction in [0, 1), got {args.outliers}")
     data = simulate(

@@ -21,6 +21,9 @@ stamps of the sparsest dynamic edge of that path, usually the one detector edge)
 ``geometry_msgs/msg/PoseStamped`` or ``TransformStamped`` topic, the pose of the target (the
 ``child_frame_id``; a ``PoseStamped`` names none) in ``header.frame_id``.
 
+**Streams.** :func:`read_bag_streams` reads the two streams at their own stamps, unpaired,
+for a calibration that estimates or applies the time offset between them (:mod:`handeye.streams`).
+
 **Time.** Header stamps are used, not recording times. Robot poses are sampled at the camera
 stamps. A camera sample is dropped, with its reason in :attr:`BagPoses.dropped`, when it lies
 outside the time range of a dynamic edge of either path (no extrapolation) or inside a gap of an
@@ -52,7 +55,15 @@ from handeye.geometry import (
     transform_inverse,
 )
 
-__all__ = ["CAMERA_TYPES", "TF_TYPES", "BagPoses", "parse_frame_pair", "read_bag_poses"]
+__all__ = [
+    "CAMERA_TYPES",
+    "TF_TYPES",
+    "BagPoses",
+    "BagStreams",
+    "parse_frame_pair",
+    "read_bag_poses",
+    "read_bag_streams",
+]
 
 Array = NDArray[np.float64]
 
@@ -170,21 +181,7 @@ def read_bag_poses(
         raise InputError(f"max_gap must be a positive number of seconds, got {max_gap!r}")
     path = Path(path)
     warnings: list[str] = []
-
-    with _Reader(path) as reader:
-        topics = reader.topics
-        tf_topics = [name for name, info in topics.items() if info.msgtype in TF_TYPES]
-        camera_topic_name = None
-        if camera_topic is not None:
-            camera_topic_name = _find_topic(camera_topic, topics, path)
-        groups, camera = _read_messages(reader, path, tf_topics, camera_topic_name)
-
-    tree = _TfTree(groups, warnings)
-    if not tree.edges:
-        raise InputError(
-            f"{path} has no tf messages (no topic of type {TF_TYPES[0]}); topics: "
-            f"{_topic_list(topics)}"
-        )
+    tree, camera, camera_topic_name = _load(path, camera_topic, warnings)
     robot_path = tree.path(base, gripper, path)
     drops: list[_Drop] = []
 
@@ -243,7 +240,134 @@ def read_bag_poses(
     )
 
 
+@dataclass(frozen=True)
+class BagStreams:
+    """The robot stream and the camera stream of a bag, each at its own stamps (for
+    ``calibrate(..., time_offset=...)``, :mod:`handeye.streams`).
+
+    Attributes
+    ----------
+    robot_stamps : ndarray, shape (n,)
+        Seconds from ``origin_ns``: the stamps of the densest dynamic tf edge between the robot
+        frames (the other edges of that path interpolated there), increasing.
+    T_base_gripper : ndarray, shape (n, 4, 4)
+    camera_stamps : ndarray, shape (m,)
+        Seconds from ``origin_ns``: the camera topic's header stamps, or those of the sparsest
+        dynamic tf edge between the camera frames.
+    T_cam_target : ndarray, shape (m, 4, 4)
+    origin_ns : int
+        Unix nanoseconds of stamp 0 (the first dynamic tf stamp).
+    robot_frames, camera_frames, warnings, source
+        As :class:`BagPoses`.
+    """
+
+    robot_stamps: Array
+    T_base_gripper: Array
+    camera_stamps: Array
+    T_cam_target: Array
+    origin_ns: int
+    robot_frames: tuple[str, str]
+    camera_frames: tuple[str, str | None]
+    warnings: list[str] = field(default_factory=list)
+    source: str = ""
+
+
+def read_bag_streams(
+    path: str | Path,
+    *,
+    robot_frames: tuple[str, str],
+    camera_frames: tuple[str, str] | None = None,
+    camera_topic: str | None = None,
+) -> BagStreams:
+    """Read the robot stream (tf between ``robot_frames``) and the camera stream (tf between
+    ``camera_frames``, or ``camera_topic``) of a bag, each at its own stamps, without pairing
+    them: the time offset and the interpolation are :mod:`handeye.streams`'s.
+
+    Raises
+    ------
+    InputError
+        As :func:`read_bag_poses`; also when the robot frames are joined by static transforms
+        only (no robot stream) or a stream has fewer than 3 samples.
+    """
+    base, gripper = _check_pair(robot_frames, "robot_frames")
+    if (camera_frames is None) == (camera_topic is None):
+        raise InputError("give exactly one of camera_frames and camera_topic")
+    path = Path(path)
+    warnings: list[str] = []
+    tree, camera, camera_topic_name = _load(path, camera_topic, warnings)
+    drops: list[_Drop] = []
+    robot_path = tree.path(base, gripper, path)
+    G_ns, G = _stream(robot_path, tree, max, f"robot frames {base}:{gripper}", path, drops)
+    if camera_frames is not None:
+        cam, target = _check_pair(camera_frames, "camera_frames")
+        camera_path = tree.path(cam, target, path)
+        C_ns, C = _stream(camera_path, tree, min, f"camera frames {cam}:{target}", path, drops)
+        found: tuple[str, str | None] = (cam, target)
+    else:
+        assert camera is not None and camera_topic_name is not None
+        C_ns, C, found = _camera_topic_poses(camera, camera_topic_name, path, warnings)
+        last = np.append(C_ns[1:] != C_ns[:-1], True)
+        C_ns, C = C_ns[last], C[last]
+    if drops:
+        warnings.append(f"left out {len(drops)} samples ({_drop_summary(drops, None)})")
+    for name, n in (("robot", len(G_ns)), ("camera", len(C_ns))):
+        if n < 3:
+            raise InputError(f"the {name} stream of {path} has {n} samples; at least 3 needed")
+    return BagStreams(
+        robot_stamps=_seconds(G_ns, tree.origin_ns),
+        T_base_gripper=G,
+        camera_stamps=_seconds(C_ns, tree.origin_ns),
+        T_cam_target=C,
+        origin_ns=tree.origin_ns,
+        robot_frames=(base, gripper),
+        camera_frames=found,
+        warnings=warnings,
+        source=str(path),
+    )
+
+
+def _stream(
+    steps: list[tuple[_Edge, bool]],
+    tree: _TfTree,
+    pick: Any,
+    what: str,
+    path: Path,
+    drops: list[_Drop],
+) -> tuple[NDArray[np.int64], Array]:
+    """A tf path sampled at the stamps of its densest (``pick=max``) or sparsest (``min``)
+    dynamic edge within the time all its dynamic edges share, the others interpolated."""
+    dynamic = [e for e, _ in steps if not e.static]
+    if not dynamic:
+        raise InputError(f"{what} are joined only by static transforms in {path}: no stream")
+    stamps_ns = pick(dynamic, key=lambda e: len(e.stamps_ns)).stamps_ns
+    lo = max(int(e.stamps_ns[0]) for e in dynamic)
+    hi = min(int(e.stamps_ns[-1]) for e in dynamic)
+    stamps_ns = stamps_ns[(stamps_ns >= lo) & (stamps_ns <= hi)]
+    T, keep = _sample(steps, stamps_ns, tree.origin_ns, None, drops)
+    return stamps_ns[keep], T[keep]
+
+
 # -- reading ---------------------------------------------------------------------------------
+
+
+def _load(
+    path: Path, camera_topic: str | None, warnings: list[str]
+) -> tuple[_TfTree, _Samples | None, str | None]:
+    """The tf forest of the bag, the camera topic's samples and its name as found."""
+    with _Reader(path) as reader:
+        topics = reader.topics
+        tf_topics = [name for name, info in topics.items() if info.msgtype in TF_TYPES]
+        camera_topic_name = None
+        if camera_topic is not None:
+            camera_topic_name = _find_topic(camera_topic, topics, path)
+        groups, camera = _read_messages(reader, path, tf_topics, camera_topic_name)
+    tree = _TfTree(groups, warnings)
+    if not tree.edges:
+        raise InputError(
+            f"{path} has no tf messages (no topic of type {TF_TYPES[0]}); topics: "
+            f"{_topic_list(topics)}"
+        )
+    return tree, camera, camera_topic_name
 
 
 def _seconds(stamps_ns: NDArray[np.int64], origin_ns: int = 0) -> Array:
