@@ -14,6 +14,7 @@ from handeye.report.images import images_section
 from handeye.report.markup import esc
 from handeye.report.residuals import expected_band, residuals_section
 from handeye.report.scene import VIEWER_JS, scene_section
+from handeye.report.timeline import timeline_section
 from handeye.report.transforms import roles, transform_card, undetermined_reason
 from handeye.result import Calibration, CalibrationResult
 
@@ -140,9 +141,11 @@ def render_page(
             '<nav class="toc"><a href="#result">Result</a><a href="#residuals">Residuals</a>'
             '<a href="#scene">3-D view</a><a href="#diagnostics">Diagnostics</a>'
             + ('<a href="#images">Images</a>' if images or intrinsics or reprojection_px else "")
+            + ('<a href="#timeline">Time</a>' if cal.time_alignment is not None else "")
             + "</nav>",
             _transforms(cal, result),
             residuals_section(cal, band),
+            timeline_section(cal),
             scene_section(cal),
             _diagnostics(items, list(cal.warnings)),
             images_section(images, intrinsics, reprojection_px),
