@@ -62,6 +62,16 @@ def pose_results() -> dict[str, dict[str, Any]]:
 
     C = perturb(C, 1e-3, 1e-3, rng)
     out["auto planar"] = handeye.calibrate(G, C)
+    from handeye.sim.streams import simulate_streams
+
+    s = simulate_streams(8.0, robot_rate=100.0, camera_rate=15.0, rng=4)
+    out["streams auto"] = handeye.calibrate(
+        s.T_base_gripper,
+        s.T_cam_target,
+        robot_stamps=s.robot_stamps,
+        camera_stamps=s.camera_stamps,
+        time_offset="auto",
+    )
     return {name: cal.to_dict() for name, cal in out.items()}
 
 

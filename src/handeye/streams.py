@@ -308,7 +308,9 @@ def calibrate_streams(
     else:
         dt = float(offset)
     calibration, aligned, index, selection = run(dt)
-    record = _record(robot, camera, trajectory, coarse, fit, aligned, index, selection, used)
+    record = _record(
+        robot, camera, trajectory, coarse, fit, aligned, index, selection, used, max_gap
+    )
     record = replace(
         record,
         samples={**record.samples, "max_gap_s": max_gap},
@@ -343,10 +345,11 @@ def _record(
     index: IntArray,
     selection: KeyframeSelection,
     used: int,
+    max_gap: float,
 ) -> TimeAlignment:
     if coarse is None:  # the speed curves for the report, as the coarse estimate draws them
         step = max(float(np.median(trajectory.intervals)), float(np.median(np.diff(camera.stamps))))
-        rc = angular_speed_curve(trajectory, step, step / 4.0)
+        rc = angular_speed_curve(trajectory, step, step / 4.0, max_gap)
         cc = angular_speed_curve(PoseTrajectory(camera.stamps, camera.poses), step, step / 4.0)
         lags = correlations = np.zeros(0)
     else:

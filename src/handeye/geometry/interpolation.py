@@ -189,7 +189,8 @@ class PoseTrajectory:
     ``omega = b_phi``, ``v = b_p`` (``omega`` to first order in ``|a_phi|``, a few samples' worth of
     rotation). It is smooth in ``t`` for ``sigma`` above a sample period, averages the noise of
     about ``3.5 sigma / h`` samples, and is unbiased for a linear motion; its bias for a curved
-    one is about ``sigma^2 / 2`` times the second derivative.
+    one is about ``sigma^2 / 2`` times the second derivative. Where fewer than two samples carry
+    weight (inside a gap of several ``sigma``) it falls back to interpolation.
 
     Parameters
     ----------
@@ -264,6 +265,9 @@ class PoseTrajectory:
         t = np.clip(np.asarray(t, dtype=np.float64), self.stamps[0], self.stamps[-1])
         if self.smoothing is not None:
             return self._smoothed(t)
+        return self._interpolated(t)
+
+    def _interpolated(self, t: Array) -> tuple[Array, Array, Array]:
         k, alpha = self.interval(t)
         q = quat_multiply(self._q[k], quat_from_rotvec(alpha[..., None] * self._log[k]))
         p = self.T[k, :3, 3] + alpha[..., None] * self._dp[k]
@@ -289,7 +293,18 @@ class PoseTrajectory:
         y0 = np.einsum("...k,...kj->...j", u, y)
         y1 = np.einsum("...k,...kj->...j", u * tau, y)
         det = (s0 * s2 - s1**2)[..., None]
+        # fewer than two samples of weight (inside a gap of several sigma): interpolation
+        ok = det > 1e-12 * np.maximum(s0 * s2, 1e-300)[..., None]
+        det = np.where(ok, det, 1.0)
         a = (s2[..., None] * y0 - s1[..., None] * y1) / det
         b = (s0[..., None] * y1 - s1[..., None] * y0) / det
         q = quat_multiply(self._q[c], quat_from_rotvec(a[..., :3]))
-        return transform_from(matrix_from_quat(q), a[..., 3:]), b[..., :3], b[..., 3:]
+        T = transform_from(matrix_from_quat(q), a[..., 3:])
+        if ok.all():
+            return T, b[..., :3], b[..., 3:]
+        T_i, omega_i, v_i = self._interpolated(t)
+        return (
+            np.where(ok[..., None], T, T_i),
+            np.where(ok, b[..., :3], omega_i),
+            np.where(ok, b[..., 3:], v_i),
+        )
