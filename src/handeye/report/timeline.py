@@ -68,8 +68,8 @@ def _chart(
         for k in keyframes:
             parts.append(
                 f'<line class="keyframe" x1="{c(x(k))}" x2="{c(x(k))}" y1="{TOP}" '
-                f'y2="{TOP + plot_h}" stroke="{KEYFRAME_COLOUR}" stroke-width="2" '
-                f'stroke-opacity="0.55"><title>keyframe at {number(k - t0, 3)} s</title></line>'
+                f'y2="{TOP + plot_h}" stroke="{KEYFRAME_COLOUR}" stroke-width="1.5">'
+                f"<title>keyframe at {number(k - t0, 3)} s</title></line>"
             )
     for times, speed, colour, name in curves:
         tt, vv = _thinned(times, speed)
