@@ -93,7 +93,7 @@ def _distances(R: Array, p: Array, i: int, scale: float) -> Array:
 
 
 def select_keyframes(
-    T_base_gripper: npt.ArrayLike,
+    T: npt.ArrayLike,
     speeds: npt.ArrayLike,
     *,
     count: int = DEFAULT_KEYFRAMES,
@@ -104,8 +104,9 @@ def select_keyframes(
 
     Parameters
     ----------
-    T_base_gripper : array_like, shape (n, 4, 4)
-        The gripper pose of each sample.
+    T : array_like, shape (n, 4, 4)
+        The pose of each sample: the camera's ``T_cam_target`` or the gripper's (the rotation
+        angles between two samples are the same on both sides of ``A X = X B``).
     speeds : array_like, shape (n,)
         The camera's angular speed at each sample, rad/s.
     count : int
@@ -120,7 +121,7 @@ def select_keyframes(
     InputError
         ``count`` below 3, or fewer than 3 samples.
     """
-    G = np.asarray(T_base_gripper, dtype=np.float64)
+    G = np.asarray(T, dtype=np.float64)
     w = np.asarray(speeds, dtype=np.float64)
     if count < 3:
         raise InputError(f"keyframes: count must be at least 3, got {count}")

@@ -17,7 +17,8 @@ Pipeline (:func:`calibrate_streams`):
    ``max_gap`` (default :data:`GAP_PERIODS` median robot periods: up to three lost samples in a
    row are bridged); camera samples outside the robot stream or in a gap are left out and
    counted.
-4. **Keyframes** (:func:`handeye.keyframes.select_keyframes`): slow, diverse samples.
+4. **Keyframes** (:func:`handeye.keyframes.select_keyframes`): slow, diverse samples, chosen on
+   the camera's poses and speeds (so the same whatever the offset).
 5. **Calibration** of the keyframes by the pose pipeline; the result carries a
    :class:`~handeye.records.TimeAlignment` record (``time_offset_s``, ``time_offset_std_s`` and
    ``time_alignment`` in the JSON).
@@ -199,8 +200,10 @@ def _keyframes(
     """Keyframe indices into the camera stream, and the selection."""
     index = np.flatnonzero(aligned.mask)
     max_speed = None if options.max_speed_deg_s is None else np.radians(options.max_speed_deg_s)
+    # chosen on the camera's own poses: the same keyframes whatever the offset (only the mask of
+    # aligned samples depends on it)
     selection = select_keyframes(
-        aligned.G, speeds[index], count=int(options.keyframes), max_speed=max_speed
+        camera.poses[index], speeds[index], count=int(options.keyframes), max_speed=max_speed
     )
     return index[selection.index], selection
 
