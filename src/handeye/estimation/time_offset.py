@@ -22,9 +22,9 @@ hand_eye_calibration (the baseline of ``benchmarks/streams.py``).
 
 Refinement (:class:`TimeOffsetProblem`). The pose likelihood of
 :mod:`handeye.estimation.likelihood` with the measured robot pose of camera sample ``i`` taken
-from the interpolated stream at ``t_i + dt``, ``G~_i(dt)``, and one
-:class:`~handeye.estimation.engine.ScalarBlock` for ``dt``. On an interpolation interval the
-stream moves as ``R~(t + d) = R~(t) exp([omega] d)``, ``p~(t + d) = p~(t) + v d``
+from the interpolated (or smoothed) stream at ``t_i + dt``, ``G~_i(dt)``, and one
+:class:`~handeye.estimation.engine.ScalarBlock` for ``dt``. Near ``t`` the stream moves as
+``R~(t + d) = R~(t) exp([omega] d)``, ``p~(t + d) = p~(t) + v d`` with its velocity there
 (:class:`~handeye.geometry.interpolation.PoseTrajectory`), so the whitened robot residuals
 ``r_rot = log(R_G^T R~)``, ``r_trans = p~ - p_G`` have the column
 
