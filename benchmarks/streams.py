@@ -3,7 +3,7 @@
 Simulated streams (:func:`handeye.sim.streams.simulate_streams`, 20 s each): camera 10, 30 and
 60 Hz, robot 100, 200 and 1000 Hz, offsets drawn uniformly in [-1, 1] s, stamp jitter 0.1 ms
 (robot) and 0.5 ms (camera), 5% of the samples of each stream dropped, typical noise (robot 0.02
-deg / 0.2 mm, camera 0.1 deg / 1 mm, 1 sigma per axis), eye-in-hand. Per run:
+deg / 0.2 mm, camera 0.1 deg / 1 mm, 1 sigma per axis), eye-in-hand (``--setup``). Per run:
 
 - ``calibrate(..., time_offset="auto")``: the refined offset's error and its 1-sigma (the 95%
   interval is +-1.96 sigma), and X's error against the truth;
@@ -22,7 +22,7 @@ ROS 2 mcap bag (tf and a PoseStamped topic, written with rosbags), both setups, 
 own process timed with its peak resident memory (``os.wait4``).
 
     python benchmarks/streams.py                 # 12 runs per cell (108), and end to end
-    python benchmarks/streams.py --runs 4 --section accuracy
+    python benchmarks/streams.py --runs 4 --section accuracy --setup eye-to-hand
     python benchmarks/streams.py --smoke         # a few seconds: 2 runs, a 10 s stream
 """
 
@@ -91,15 +91,22 @@ def _x_errors(X: np.ndarray, X_true: np.ndarray) -> tuple[float, float]:
     return rot, float(1e3 * np.linalg.norm(X[:3, 3] - X_true[:3, 3]))
 
 
-def one_run(camera_rate: float, robot_rate: float, seed: int, duration: float) -> dict[str, float]:
+def one_run(
+    camera_rate: float, robot_rate: float, seed: int, duration: float, setup: str = "eye-in-hand"
+) -> dict[str, float]:
     import handeye
     from handeye.sim.streams import simulate_streams
 
     offset = float(np.random.default_rng([seed, 7]).uniform(-1.0, 1.0))
     s = simulate_streams(
-        duration, robot_rate=robot_rate, camera_rate=camera_rate, time_offset=offset, rng=seed
+        duration,
+        robot_rate=robot_rate,
+        camera_rate=camera_rate,
+        time_offset=offset,
+        rng=seed,
+        setup=setup,
     )
-    kwargs = {"robot_stamps": s.robot_stamps, "camera_stamps": s.camera_stamps}
+    kwargs = {"robot_stamps": s.robot_stamps, "camera_stamps": s.camera_stamps, "setup": setup}
     start = time.perf_counter()
     auto = handeye.calibrate(s.T_base_gripper, s.T_cam_target, time_offset="auto", **kwargs)
     seconds = time.perf_counter() - start
@@ -146,8 +153,8 @@ def _row(label: str, rows: list[dict[str, float]], period_ms: float | None) -> s
 
 
 def accuracy(runs: int, duration: float, camera_rates: tuple[float, ...],
-             robot_rates: tuple[float, ...]) -> None:  # fmt: skip
-    print(f"## Offset and X: {runs} runs per cell, {duration:g} s streams\n")
+             robot_rates: tuple[float, ...], setup: str = "eye-in-hand") -> None:  # fmt: skip
+    print(f"## Offset and X, {setup}: {runs} runs per cell, {duration:g} s streams\n")
     print(
         "Offset error: |refined - true|, median (ms), and as a share of the camera period; "
         "the cross-correlation alone (ETH's as published, ETH's on mean-removed speeds, and "
@@ -171,7 +178,7 @@ def accuracy(runs: int, duration: float, camera_rates: tuple[float, ...],
         for rr in robot_rates:
             rows = []
             for _ in range(runs):
-                rows.append(one_run(cr, rr, seed, duration))
+                rows.append(one_run(cr, rr, seed, duration, setup))
                 seed += 1
             print(_row(f"camera {cr:g} Hz, robot {rr:g} Hz", rows, 1e3 / cr), flush=True)
             by_camera.setdefault(cr, []).extend(rows)
@@ -307,6 +314,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--duration", type=float, default=20.0, help="seconds (default 20)")
     parser.add_argument("--section", nargs="*", choices=("accuracy", "end-to-end"),
                         default=("accuracy", "end-to-end"))  # fmt: skip
+    parser.add_argument("--setup", choices=("eye-in-hand", "eye-to-hand"), default="eye-in-hand",
+                        help="the setup of the accuracy section (default eye-in-hand)")  # fmt: skip
     parser.add_argument("--smoke", action="store_true", help="a few seconds: a smoke test")
     args = parser.parse_args(argv)
     try:
@@ -322,7 +331,7 @@ def main(argv: list[str] | None = None) -> None:
             end_to_end(8.0, 240, 1600, bags, ("eye-in-hand",))
         return
     if "accuracy" in args.section:
-        accuracy(args.runs, args.duration, CAMERA_RATES, ROBOT_RATES)
+        accuracy(args.runs, args.duration, CAMERA_RATES, ROBOT_RATES, args.setup)
     if "end-to-end" in args.section:
         end_to_end(60.0, 2000, 12000, bags)
 
