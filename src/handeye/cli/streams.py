@@ -158,11 +158,13 @@ def print_time_alignment(calibration: Any) -> None:
     ta = calibration.time_alignment
     if ta is None:
         return
-    sigma = "" if ta.time_offset_std_s is None else f" +- {1e3 * ta.time_offset_std_s:.3f}"
-    print(
-        f"  time offset ({ta.mode}): {1e3 * ta.time_offset_s:+.3f}{sigma} ms (1 sigma; robot "
-        "clock minus camera clock)"
-    )
+    sign = "robot clock minus camera clock"
+    offset = f"{1e3 * ta.time_offset_s:+.3f}"
+    if ta.time_offset_std_s is None:
+        print(f"  time offset ({ta.mode}): {offset} ms ({sign})")
+    else:
+        sigma = f"{1e3 * ta.time_offset_std_s:.3f}"
+        print(f"  time offset ({ta.mode}): {offset} +- {sigma} ms (1 sigma; {sign})")
     kf = ta.keyframes
     print(
         f"  keyframes: {kf['selected']} of {ta.samples['aligned']} aligned camera samples "
