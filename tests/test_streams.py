@@ -302,3 +302,24 @@ def test_eye_to_hand_streams():
     ta = cal.time_alignment
     assert abs(ta.time_offset_s + 0.3) < 5 * ta.time_offset_std_s
     assert_X_within(cal, s.X)
+
+
+def test_a_motion_that_repeats_within_the_search_range_is_ambiguous():
+    """A robot that repeats one motion every 1.5 s (its speed every 0.75 s): the offset is known
+    only modulo the repetition."""
+    t_r, t_c = np.arange(0, 12, 0.01), np.arange(0, 12, 1 / 30)
+
+    def gripper(t):
+        phase = 2 * np.pi * t / 1.5
+        rotvec = np.stack([0.4 * np.sin(phase), 0.3 * np.sin(2 * phase), 0.2 * np.cos(phase)], -1)
+        position = np.stack([0.4 + 0.1 * np.sin(phase), 0.05 * np.cos(phase), np.full_like(t, 0.5)])
+        return transform_from(matrix_from_rotvec(rotvec), position.T)
+
+    X = transform_from(matrix_from_rotvec([0.1, 0.2, 0.3]), [0.05, 0.0, 0.1])
+    Y = transform_from(matrix_from_rotvec([3.0, 0.1, 0.0]), [0.5, 0.0, -0.2])
+    C = transform_inverse(X) @ transform_inverse(gripper(t_c - 0.2)) @ Y
+    kwargs = {"robot_stamps": t_r, "camera_stamps": t_c, "time_offset": "auto"}
+    with pytest.raises(InputError, match=r"ambiguous.*repeats within the search range \+-2 s"):
+        handeye.calibrate(gripper(t_r), C, **kwargs)
+    cal = handeye.calibrate(gripper(t_r), C, stream=StreamOptions(search_range_s=0.3), **kwargs)
+    assert abs(cal.time_alignment.time_offset_s + 0.2) < 1e-3

@@ -89,6 +89,9 @@ DEFAULT_SEARCH_S = 2.0
 MIN_SPEED_SPREAD_DEG_S = 2.0
 #: Below this peak correlation of the two speed curves, the offset cannot be told.
 MIN_CORRELATION = 0.3
+#: The offset is ambiguous when the correlation comes within this margin of its peak at a lag
+#: outside the peak's own lobe (a motion that repeats within the search range).
+AMBIGUITY_MARGIN = 0.05
 #: A lag is scored only where the streams overlap for at least this share of the shorter one.
 MIN_OVERLAP_SHARE = 0.5
 #: The shortest step of the speed curves, seconds (a shorter one is mostly noise).
@@ -190,7 +193,9 @@ def coarse_time_offset(
     InputError
         The streams do not overlap in time at any lag of the search range (both spans named);
         the camera's angular speed hardly varies (its spread named: the motion is too weak to
-        tell the offset); the correlation peak is weak or at the edge of the search range.
+        tell the offset); the correlation peak is weak, at the edge of the search range, or
+        ambiguous (within :data:`AMBIGUITY_MARGIN` of it at a lag outside its lobe: a motion
+        that repeats within the search range).
     """
     if not (np.isfinite(search_s) and search_s > 0):
         raise InputError(f"the search range must be a positive number of seconds, got {search_s}")
@@ -234,10 +239,30 @@ def coarse_time_offset(
             f"the best time offset, {lags[k]:+.3f} s, is at the edge of the search range "
             f"+-{search_s:g} s (or of the overlap): widen the search range"
         )
+    _check_unambiguous(lags, rho, k, search_s)
     a, b, c = rho[k - 1], rho[k], rho[k + 1]
     denom = a - 2.0 * b + c
     shift = 0.5 * (a - c) / denom if denom < 0 else 0.0
     return CoarseOffset(float(lags[k] + shift * spacing), peak, lags, rho, step, rc, cc)
+
+
+def _check_unambiguous(lags: Array, rho: Array, k: int, search_s: float) -> None:
+    """InputError when the correlation rises within :data:`AMBIGUITY_MARGIN` of its peak
+    outside the peak's lobe (the run of lags around ``k`` above that level)."""
+    above = np.nan_to_num(rho, nan=-np.inf) > rho[k] - AMBIGUITY_MARGIN
+    gaps = np.flatnonzero(~above)
+    lo = int(gaps[gaps < k].max()) + 1 if (gaps < k).any() else 0
+    hi = int(gaps[gaps > k].min()) - 1 if (gaps > k).any() else len(rho) - 1
+    outside = np.flatnonzero(above)
+    outside = outside[(outside < lo) | (outside > hi)]
+    if outside.size:
+        j = int(outside[np.argmax(rho[outside])])
+        raise InputError(
+            f"the time offset is ambiguous: the angular speeds correlate almost as well at "
+            f"{lags[j]:+.3f} s (r = {rho[j]:.3f}) as at {lags[k]:+.3f} s (r = {rho[k]:.3f}): "
+            f"the motion repeats within the search range +-{search_s:g} s; narrow it below the "
+            "repetition period, or record a motion that does not repeat"
+        )
 
 
 class TimeOffsetProblem:
