@@ -55,3 +55,8 @@ def test_big_inputs_quick_runs() -> None:
 def test_scale_benchmark_runs() -> None:
     out = run_benchmark("scale.py", "--smoke")
     assert "| 10 |" in out and "scale='auto' held the scale at 1" in out, out[-2000:]
+
+
+def test_uncertainty_benchmark_runs() -> None:
+    out = run_benchmark("uncertainty.py", "--smoke")
+    assert "| eye-to-hand | 10 |" in out and "| heteroscedastic | 10 |" in out, out[-2000:]
