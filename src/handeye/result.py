@@ -21,9 +21,12 @@ from handeye.records import (
     NoiseLevels,
     Observability,
     Refinement,
+    ScaleEstimate,
     Screening,
     TimeAlignment,
+    Uncertainty,
     jsonable,
+    standard_deviations,
 )
 
 __all__ = ["Calibration", "CalibrationResult", "Frames", "standard_deviations"]
@@ -112,6 +115,11 @@ class Calibration:
         The noise levels of the fit (``auto``), else None.
     refinement:
         The maximum-likelihood fit (``auto``), else None.
+    uncertainty:
+        Which covariance ``covariance_X`` and ``covariance_Y`` are and the model-adequacy test
+        (``auto``), else None.
+    scale:
+        The camera translation scale (``auto``), else None (1 by construction).
     time_alignment:
         How a robot stream and a camera stream were aligned in time (:mod:`handeye.streams`),
         else None.
@@ -135,6 +143,8 @@ class Calibration:
     observability: Observability | None = field(default=None, repr=False)
     noise: NoiseLevels | None = field(default=None, repr=False)
     refinement: Refinement | None = field(default=None, repr=False)
+    uncertainty: Uncertainty | None = field(default=None, repr=False)
+    scale: ScaleEstimate | None = field(default=None, repr=False)
     time_alignment: TimeAlignment | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
@@ -210,10 +220,20 @@ class Calibration:
                 },
             },
             "inliers": self.inliers.tolist(),
+            **self._model_dict(),
             "diagnostics": self.diagnostics,
             "warnings": list(self.warnings),
             **(self.time_alignment.to_dict() if self.time_alignment is not None else {}),
         }
+
+    def _model_dict(self) -> dict[str, Any]:
+        """The optional top-level keys: ``uncertainty`` and ``scale``."""
+        out: dict[str, Any] = {}
+        if self.uncertainty is not None:
+            out["uncertainty"] = jsonable(self.uncertainty.to_dict())
+        if self.scale is not None:
+            out["scale"] = self.scale.to_dict()
+        return out
 
     def __repr__(self) -> str:
         """One line: setup, method, poses (inliers), residual RMS and the translation of X (mm);
@@ -251,26 +271,19 @@ class Calibration:
                     if np.isnan(sd[3:]).any()
                     else ("[" + ", ".join(f"{v:.2f}" for v in 1e3 * sd[3:]) + "] mm")
                 )
-                lines.append(f"      1 sigma: rotation {rot}, translation {trans}")
+                kind = f" ({self.uncertainty.kind})" if self.uncertainty is not None else ""
+                lines.append(f"      1 sigma{kind}: rotation {rot}, translation {trans}")
+        if self.scale is not None and self.scale.source == "estimated":
+            std = f" \u00b1 {self.scale.std:.5f}" if self.scale.std is not None else ""
+            lines.append(f"  camera translation scale: {self.scale.value:.5f}{std} m per unit")
+        if self.uncertainty is not None and self.uncertainty.note:
+            lines.append(f"  uncertainty: {self.uncertainty.note}")
         lines.append(
             f"  residuals: {self.residuals.rotation_rms_deg:.3f} deg, "
             f"{self.residuals.translation_rms_mm:.2f} mm RMS over {int(self.inliers.sum())} poses"
         )
         lines.extend(f"  warning: {w}" for w in self.warnings)
         return "\n".join(lines)
-
-
-def standard_deviations(cov: Array | None) -> tuple[list[float] | None, list[float] | None]:
-    """1-sigma per axis of a (6, 6) tangent covariance: rotation in degrees and translation in
-    millimetres, each None when not given or not determined (a NaN)."""
-    std_rot = std_trans = None
-    if cov is not None:
-        sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-        if np.all(np.isfinite(sd[:3])):
-            std_rot = np.degrees(sd[:3]).tolist()
-        if np.all(np.isfinite(sd[3:])):
-            std_trans = (1e3 * sd[3:]).tolist()
-    return std_rot, std_trans
 
 
 def _transform_dict(T: Array, parent: str, child: str, cov: Array | None) -> dict[str, Any]:
