@@ -286,15 +286,14 @@ class TimeOffsetProblem:
 
     def evaluate(self, state: State) -> Evaluation:
         X, Y, dt = state.globals
-        Gt = self.robot.at(self.stamps + dt)
+        Gt, omega, v = self.robot.at_with_velocity(self.stamps + dt)
         res = _residuals(Gt, self.Ct, state.local, X, Y, self.setup)
-        return Evaluation(pose_residuals_whitened(res, self.noise), extra=res)
+        return Evaluation(pose_residuals_whitened(res, self.noise), extra=(res, omega, v))
 
     def linearize(self, state: State, evaluation: Evaluation) -> Linearization:
-        X, Y, dt = state.globals
-        res = evaluation.extra
+        X, Y, _ = state.globals
+        res, omega, v = evaluation.extra
         Jg, Jl = _jacobians(res, state.local, X, Y, self.setup, self.noise)
-        omega, v = self.robot.velocity(self.stamps + dt)
         s = self.noise.as_array()
         column = np.zeros((len(self.stamps), 12, 1))
         column[:, 0:3, 0] = np.einsum("nij,nj->ni", inverse_left_jacobian(-res.robot_rot), omega)

@@ -255,6 +255,10 @@ class PoseTrajectory:
         """The poses (..., 4, 4) at ``t``, clamped to the span (check :meth:`valid` first)."""
         return self._evaluate(t)[0]
 
+    def at_with_velocity(self, t: npt.ArrayLike) -> tuple[Array, Array, Array]:
+        """:meth:`at` and :meth:`velocity` in one evaluation: ``(T, omega, v)``."""
+        return self._evaluate(t)
+
     def velocity(self, t: npt.ArrayLike) -> tuple[Array, Array]:
         """Body angular velocity ``omega`` (..., 3) (rad per unit of time, in frame b) and linear
         velocity ``v`` (..., 3) (in frame a) at ``t`` (clamped to the span)."""
