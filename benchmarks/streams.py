@@ -23,7 +23,7 @@ own process timed with its peak resident memory (``os.wait4``).
 
     python benchmarks/streams.py                 # 12 runs per cell (108), and end to end
     python benchmarks/streams.py --runs 4 --section accuracy --setup eye-to-hand
-    python benchmarks/streams.py --smoke         # a few seconds: 2 runs, a 10 s stream
+    python benchmarks/streams.py --smoke         # a few seconds: 1 run, an 8 s stream, files
 """
 
 from __future__ import annotations
@@ -327,8 +327,8 @@ def main(argv: list[str] | None = None) -> None:
     if args.smoke:
         if "accuracy" in args.section:
             accuracy(1, 8.0, (30.0,), (200.0,))
-        if "end-to-end" in args.section:
-            end_to_end(8.0, 240, 1600, bags, ("eye-in-hand",))
+        if "end-to-end" in args.section:  # files only: the bags are tested in the suite
+            end_to_end(8.0, 240, 1600, False, ("eye-in-hand",))
         return
     if "accuracy" in args.section:
         accuracy(args.runs, args.duration, CAMERA_RATES, ROBOT_RATES, args.setup)
