@@ -11,11 +11,15 @@ from handeye.cli.common import noise_levels, nonnegative_int, positive_int
 from handeye.errors import InputError
 from handeye.io.formats import DEFAULT_SUFFIX, FORMATS
 
+#: the arms of handeye.sim.arms (listed here so that the parser does not import numpy)
+ARM_NAMES = ("ur5e", "panda", "iiwa14")
+
 EXAMPLES = """\
 examples:
   handeye simulate -o sim/                      # sim/robot.csv, sim/camera.csv, sim/truth.json
   handeye simulate -o sim/ --poses 30 --format tum --setup eye-to-hand --outliers 0.1
   handeye simulate -o sim/ --noise 0.02,0.2,0.1,1.0 --units mm --seed 7
+  handeye simulate -o sim/ --arm panda --poses 20     # a Franka Panda with real-arm errors
 """
 
 
@@ -44,6 +48,12 @@ def add_parser(commands: Any) -> None:
         metavar="FRACTION",
         help="fraction of camera poses replaced by gross errors",
     )
+    p.add_argument(
+        "--arm",
+        choices=ARM_NAMES,
+        help="take the poses with a simulated real arm (handeye.sim.arms: its kinematics, joint "
+        "offsets 0.03 deg, links 0.5 mm, readings 0.01 deg); --noise then sets the camera only",
+    )
     p.add_argument("--units", choices=("m", "mm"), default="m", help="translation units to write")
     p.add_argument("--stamps", action="store_true", help="write stamps (always for tum)")
     p.add_argument("--seed", type=nonnegative_int, default=0)
@@ -59,6 +69,8 @@ def run(args: argparse.Namespace) -> int:
     levels = noise_levels(args.noise, zero=True)
     if not 0.0 <= args.outliers < 1.0:
         raise InputError(f"--outliers: expected a fraction in [0, 1), got {args.outliers}")
+    if args.arm is not None:
+        return run_arm(args, levels)
     data = simulate(
         args.poses,
         setup=args.setup,
@@ -94,5 +106,53 @@ def run(args: argparse.Namespace) -> int:
     print(
         f"handeye simulate: {args.poses} {args.setup} poses -> {robot}, {camera}, "
         f"{folder / 'truth.json'}"
+    )
+    return 0
+
+
+def write_pose_files(
+    args: argparse.Namespace, robot_poses: Any, camera_poses: Any
+) -> tuple[Path, Path]:
+    """``robot.<ext>`` and ``camera.<ext>`` in the output folder (created)."""
+    import numpy as np
+
+    from handeye import io
+
+    folder = Path(args.output)
+    folder.mkdir(parents=True, exist_ok=True)
+    ext = DEFAULT_SUFFIX[args.format]
+    stamps = np.arange(args.poses, dtype=np.float64) + 1700000000.0
+    use_stamps = args.stamps or args.format == "tum"
+    robot, camera = folder / f"robot{ext}", folder / f"camera{ext}"
+    for path, poses in ((robot, robot_poses), (camera, camera_poses)):
+        io.write_poses(
+            path, poses, stamps=stamps if use_stamps else None, format=args.format, units=args.units
+        )
+    return robot, camera
+
+
+def run_arm(args: argparse.Namespace, levels: list[float]) -> int:
+    """``--arm``: the pose set of a simulated real arm; ``truth.json`` adds the arm, its drawn
+    errors and the joints."""
+    from handeye import io
+    from handeye.sim.arms import simulate_arm
+
+    if args.outliers:
+        raise InputError("--outliers cannot be combined with --arm")
+    data = simulate_arm(
+        args.arm,
+        args.poses,
+        setup=args.setup,
+        camera_rotation_deg=levels[2],
+        camera_translation_mm=levels[3],
+        rng=args.seed,
+    )
+    robot, camera = write_pose_files(args, data.T_base_gripper, data.T_cam_target)
+    truth = {**data.truth(), "units": args.units, "seed": args.seed}
+    path = Path(args.output) / "truth.json"
+    io.atomic_write(path, json.dumps(truth, indent=2) + "\n")
+    print(
+        f"handeye simulate: {args.poses} {args.setup} poses of a {args.arm} -> {robot}, "
+        f"{camera}, {path}"
     )
     return 0
