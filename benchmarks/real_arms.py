@@ -1,0 +1,477 @@
+"""Simulated real arms: handeye against OpenCV on pose sets with systematic robot error.
+
+The pose sets come from ``handeye.sim.arms.simulate_arm``: the published kinematics of a UR5e, a
+Franka Panda and a KUKA LBR iiwa 14 R820; the TRUE arm is the nominal DH table with per-set joint
+zero offsets, link-length and twist errors, the robot REPORTS the nominal kinematics of its joint
+readings (true joints plus reading noise), and the camera measures the true target pose with
+PnP-like noise. The views are those a user takes (0.3-0.8 m from the target, 10-40 degrees off
+its normal, any roll), reached by inverse kinematics within the joint limits; eye-in-hand and
+eye-to-hand. Error levels (``--levels``, :data:`LEVELS`); the default ``realistic``: joint
+offsets 0.03 deg, links 0.5 mm, twists 0.01 deg, readings 0.01 deg, camera 0.05 deg / 0.5 mm.
+
+Per configuration (arm x setup x number of poses) over ``--sets`` seeded sets, on the same data:
+
+- handeye: each variant of :data:`VARIANTS` (named keyword sets passed to ``handeye.calibrate``;
+  ``auto`` = the defaults; more with ``--variant NAME=JSON``, e.g. ``--variant
+  'scale={"scale": "auto"}'``);
+- OpenCV: the five ``cv2.calibrateHandEye`` methods and the two
+  ``cv2.calibrateRobotWorldHandEye`` methods, called as ``benchmarks/rendered_sets.py`` calls
+  them (eye-to-hand: X with the camera poses inverted, docs/opencv.md); eye-to-hand also the five
+  ``calibrateHandEye`` methods by OpenCV's own recipe (the robot poses inverted; the result is
+  ``Y = T_base_cam``, and X is then the SE(3) average of ``inv(T_base_gripper) Y T_cam_target``),
+  named ``NAME (base2gripper)``.
+
+Reported: the median X rotation error (deg) and translation error (mm) of every method; the best
+OpenCV method (lowest median, chosen separately for rotation and translation) and handeye's
+ratios to it (targets: translation <= 0.8, rotation <= 1.0); the COVERAGE of handeye's reported
+uncertainty of X: the share of sets whose truth is inside the 95% interval per tangent axis of
+``result.covariance_X`` (``X <- (exp([a]) R, t + b)``, so the error is ``a = log(R_true
+R_est^T)``, ``b = t_true - t_est``), the least and largest share over the three rotation and the
+three translation axes, and inside the 95% ellipsoid of all six (chi-square(6)); target 90-97%.
+``uncertainty.kind`` of ``result.to_dict()`` is shown when the result has it.
+
+``--images``: rendered image sets instead (a 9x6 chessboard of 25 mm squares through
+``handeye.sim.images``'s camera and degradations; views that show the whole board), ours
+``handeye.vision.calibrate_from_images`` (defaults) against OpenCV's pipeline (``calibrateCamera``
+on the same detections, ``solvePnP``, the seven methods), by the functions of
+``benchmarks/rendered_sets.py``; fewer sets (default 30).
+
+Run: ``python benchmarks/real_arms.py [--sets 200] [--arms ...] [--setups ...] [--poses 10 20 40]
+[--levels realistic] [--variant NAME=JSON] [--processes 1] [--images] [--smoke]``. Tables
+(markdown) go to stdout, progress to stderr. ``--smoke`` is the test suite's run (two sets of one
+small configuration per mode; the figures mean nothing).
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")  # one thread per worker: the pool gives the parallelism
+
+import argparse  # noqa: E402
+import inspect  # noqa: E402
+import json  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from dataclasses import asdict, dataclass  # noqa: E402
+from typing import Any  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+import handeye  # noqa: E402
+from handeye.geometry import (  # noqa: E402
+    average_transforms,
+    rotvec_from_matrix,
+    transform_from,
+    transform_inverse,
+)
+from handeye.sim.arms import ARMS, ArmErrors, simulate_arm  # noqa: E402
+
+SETUPS = ("eye-in-hand", "eye-to-hand")
+POSES = (10, 20, 40)
+HAND_EYE = ("TSAI", "PARK", "HORAUD", "ANDREFF", "DANIILIDIS")
+#: chi-square(6) 95% quantile and the two-sided normal 95% quantile
+CHI2_6_95 = 12.5916
+Z_95 = 1.959964
+#: ratio targets: handeye's median X error over the best OpenCV method's
+TARGET_TRANSLATION, TARGET_ROTATION = 0.8, 1.0
+COVERAGE = (0.90, 0.97)
+
+
+@dataclass(frozen=True)
+class Level:
+    """Error levels of a set: the arm's (``ArmErrors``) and the camera's, 1-sigma."""
+
+    arm: ArmErrors
+    camera_rotation_deg: float
+    camera_translation_mm: float
+
+    def describe(self) -> str:
+        a = self.arm
+        text = (
+            f"joint offsets {a.joint_offset_deg} deg, links {a.link_mm} mm, twists "
+            f"{a.twist_deg} deg, readings {a.reading_deg} deg, camera "
+            f"{self.camera_rotation_deg} deg / {self.camera_translation_mm} mm"
+        )
+        return text + (f", sag {a.compliance_deg_per_m} deg/m" if a.compliance_deg_per_m else "")
+
+
+LEVELS: dict[str, Level] = {
+    "realistic": Level(ArmErrors(0.03, 0.5, 0.01, 0.01), 0.05, 0.5),
+    "low": Level(ArmErrors(0.01, 0.1, 0.005, 0.005), 0.02, 0.2),
+    "high": Level(ArmErrors(0.05, 1.0, 0.02, 0.02), 0.1, 1.0),
+    "compliant": Level(ArmErrors(0.03, 0.5, 0.01, 0.01, 0.02), 0.05, 0.5),
+    "readings-only": Level(ArmErrors(0.0, 0.0, 0.0, 0.01), 0.05, 0.5),
+}
+
+#: handeye's variants: a name and the keywords passed to ``handeye.calibrate``.
+VARIANTS: dict[str, dict[str, Any]] = {"auto": {}}
+#: ``--images``: the variants of ``handeye.vision.calibrate_from_images`` (keywords).
+IMAGE_VARIANTS: dict[str, dict[str, Any]] = {
+    "images, defaults": {},
+    'images, robot_noise="auto"': {"robot_noise": "auto"},
+}
+IMAGE_BOARD = "chessboard:9x6:0.025"
+
+
+def allowed_keywords(images: bool) -> list[str]:
+    """The keywords a variant may set: ``handeye.calibrate``'s (and, for ``--images``, those of
+    ``calibrate_from_images``, which passes the others on to ``calibrate``)."""
+    fns: list[Any] = [handeye.calibrate]
+    if images:
+        from handeye.vision import calibrate_from_images
+
+        fns.insert(0, calibrate_from_images)
+    out: list[str] = []
+    for fn in fns:
+        for p, v in inspect.signature(fn).parameters.items():
+            if v.kind == v.KEYWORD_ONLY and p not in ("setup", "progress") and p not in out:
+                out.append(p)
+    return out
+
+
+def check_variant(name: str, options: dict[str, Any], images: bool = False) -> None:
+    """Exit with a clear message when ``options`` has a keyword the calibration lacks."""
+    allowed = allowed_keywords(images)
+    target = "calibrate_from_images" if images else "handeye.calibrate"
+    for key in options:
+        if key not in allowed:
+            sys.exit(
+                f"variant {name!r}: {target} has no keyword {key!r}; it takes: "
+                + ", ".join(allowed)
+            )
+
+
+def parse_variant(text: str, images: bool = False) -> tuple[str, dict[str, Any]]:
+    name, sep, spec = text.partition("=")
+    if not sep or not name:
+        sys.exit(f'--variant {text!r}: expected NAME=JSON, e.g. \'scale={{"scale": "auto"}}\'')
+    try:
+        options = json.loads(spec)
+    except json.JSONDecodeError as exc:
+        sys.exit(f"--variant {name}: not JSON ({exc}): {spec!r}")
+    if not isinstance(options, dict):
+        sys.exit(f"--variant {name}: expected a JSON object of keywords, got {spec!r}")
+    check_variant(name, options, images)
+    return name, options
+
+
+# --------------------------------------------------------------------------------------------
+# one set
+
+
+def x_errors(X: np.ndarray, X_true: np.ndarray) -> tuple[float, float]:
+    """Rotation (deg) and translation (mm) error of X, NaN for a non-finite X."""
+    if not np.all(np.isfinite(X)):
+        return (np.nan, np.nan)
+    a = rotvec_from_matrix(X_true[:3, :3] @ X[:3, :3].T)
+    return float(np.degrees(np.linalg.norm(a))), 1e3 * float(
+        np.linalg.norm(X[:3, 3] - X_true[:3, 3])
+    )
+
+
+def tangent_error(X: np.ndarray, X_true: np.ndarray) -> np.ndarray:
+    """(6,) the truth in the tangent of ``covariance_X`` at the estimate: ``X_true = (exp([a])
+    R, t + b)``, so ``a = log(R_true R^T)``, ``b = t_true - t``."""
+    return np.concatenate(
+        [rotvec_from_matrix(X_true[:3, :3] @ X[:3, :3].T), X_true[:3, 3] - X[:3, 3]]
+    )
+
+
+def uncertainty(result: Any, X_true: np.ndarray) -> dict[str, Any]:
+    """Per-axis inside-the-95%-interval flags, the ellipsoid's flag, and ``uncertainty.kind``."""
+    cov = result.covariance_X
+    kind = result.to_dict().get("uncertainty", {})
+    kind = kind.get("kind") if isinstance(kind, dict) else None
+    if cov is None or not np.all(np.isfinite(cov)):
+        return {"inside": None, "ellipsoid": None, "kind": kind}
+    e = tangent_error(result.X, X_true)
+    sigma = np.sqrt(np.diag(cov))
+    chi2 = float(e @ np.linalg.pinv(cov) @ e)
+    return {"inside": np.abs(e) <= Z_95 * sigma, "ellipsoid": chi2 <= CHI2_6_95, "kind": kind}
+
+
+def opencv_all(G: np.ndarray, C: np.ndarray, setup: str) -> dict[str, np.ndarray]:
+    """X of every OpenCV method (:func:`rendered_sets.opencv_X`), and eye-to-hand also by
+    OpenCV's own recipe (the robot poses inverted, X averaged from the Y it returns)."""
+    import cv2
+
+    from rendered_sets import opencv_X  # the same folder: run as a script
+
+    nan = np.full((4, 4), np.nan)
+    try:
+        out = opencv_X(G, C, setup)
+    except cv2.error:
+        out = {name: nan for name in (*HAND_EYE, "SHAH", "LI")}
+    if setup == "eye-to-hand":
+        Gi = transform_inverse(G)
+        for name in HAND_EYE:
+            try:
+                R, t = cv2.calibrateHandEye(
+                    Gi[:, :3, :3], Gi[:, :3, 3:], C[:, :3, :3], C[:, :3, 3:],
+                    method=getattr(cv2, f"CALIB_HAND_EYE_{name}"),
+                )  # fmt: skip
+                Y = transform_from(R, t.ravel())  # T_base_cam
+                out[f"{name} (base2gripper)"] = average_transforms(Gi @ Y @ C)
+            except cv2.error:
+                out[f"{name} (base2gripper)"] = nan
+    return out
+
+
+def run_set(task: tuple[str, str, int, str, int, dict[str, dict[str, Any]]]) -> dict[str, Any]:
+    """One seeded set of a configuration: every method's X errors, handeye's coverage flags."""
+    arm, setup, n, level_name, seed, variants = task
+    level = LEVELS[level_name]
+    key = [list(ARMS).index(arm), SETUPS.index(setup), n, list(LEVELS).index(level_name), seed]
+    d = simulate_arm(
+        arm,
+        n,
+        setup=setup,
+        errors=level.arm,
+        camera_rotation_deg=level.camera_rotation_deg,
+        camera_translation_mm=level.camera_translation_mm,
+        rng=np.random.default_rng(key),
+    )
+    errors: dict[str, tuple[float, float]] = {}
+    cover: dict[str, dict[str, Any]] = {}
+    for name, options in variants.items():
+        try:
+            cal = handeye.calibrate(d.T_base_gripper, d.T_cam_target, setup=setup, **options)
+        except handeye.HandEyeError:
+            errors[name], cover[name] = (np.nan, np.nan), {"failed": True}
+            continue
+        errors[name] = x_errors(cal.X, d.X)
+        cover[name] = uncertainty(cal, d.X)
+    for name, X in opencv_all(d.T_base_gripper, d.T_cam_target, setup).items():
+        errors[f"OpenCV {name}"] = x_errors(X, d.X)
+    return {"errors": errors, "cover": cover}
+
+
+def render_set(task: tuple[str, str, int, str, int, dict[str, dict[str, Any]]]) -> dict[str, Any]:
+    """One rendered image set: ours and every OpenCV method on the same detections."""
+    from handeye.sim.arms import board_visible, render_arm_images
+    from handeye.vision import calibrate_from_images, calibrate_intrinsics, detect_board
+    from real_data import opencv_poses
+
+    arm, setup, n, level_name, seed, variants = task
+    level = LEVELS[level_name]
+    key = [list(ARMS).index(arm), SETUPS.index(setup), n, list(LEVELS).index(level_name), seed, 1]
+    gen = np.random.default_rng(key)
+    d = simulate_arm(
+        arm, n, setup=setup, errors=level.arm, rng=gen, visible=board_visible(IMAGE_BOARD)
+    )
+    with tempfile.TemporaryDirectory(prefix="handeye-arms-") as tmp:
+        rs = render_arm_images(tmp, d, IMAGE_BOARD, rng=gen)
+        dets = detect_board(tmp, IMAGE_BOARD, workers=1)
+    found = [det for det in dets if det.found]
+    G = d.T_base_gripper[[det.found for det in dets]]
+    errors: dict[str, tuple[float, float]] = {}
+    intr = calibrate_intrinsics(found, IMAGE_BOARD)
+    from handeye.vision import parse_board
+
+    C = opencv_poses(found, parse_board(IMAGE_BOARD), intr.K, intr.dist)
+    for name, X in opencv_all(G, C, setup).items():
+        errors[f"OpenCV {name}"] = x_errors(X, rs.X)
+    cover: dict[str, dict[str, Any]] = {}
+    for name, options in variants.items():
+        try:
+            ours = calibrate_from_images(
+                d.T_base_gripper, dets, IMAGE_BOARD, setup=setup, **options
+            )
+        except handeye.HandEyeError:
+            errors[name], cover[name] = (np.nan, np.nan), {"failed": True}
+            continue
+        errors[name] = x_errors(ours.X, rs.X)
+        cover[name] = uncertainty(ours, rs.X)
+    return {"errors": errors, "cover": cover, "found": len(found)}
+
+
+# --------------------------------------------------------------------------------------------
+# tables
+
+
+def medians(results: list[dict[str, Any]]) -> dict[str, np.ndarray]:
+    """Per method, the (rotation deg, translation mm) medians over the sets (NaN sets left out)."""
+    names = list(results[0]["errors"])
+    return {k: np.nanmedian(np.array([r["errors"][k] for r in results]), axis=0) for k in names}
+
+
+def coverage(results: list[dict[str, Any]], name: str) -> dict[str, Any]:
+    """Shares inside the 95% intervals per axis and the ellipsoid, over the sets that have a
+    covariance; failures and kinds."""
+    flags = [r["cover"][name] for r in results]
+    failed = sum(1 for f in flags if f.get("failed"))
+    usable = [f for f in flags if f.get("inside") is not None]
+    kinds = sorted({str(f["kind"]) for f in flags if f.get("kind") is not None})
+    if not usable:
+        return {"failed": failed, "n": 0, "kinds": kinds}
+    inside = np.mean([f["inside"] for f in usable], axis=0)
+    return {
+        "failed": failed,
+        "n": len(usable),
+        "rot": (inside[:3].min(), inside[:3].max()),
+        "trans": (inside[3:].min(), inside[3:].max()),
+        "ellipsoid": float(np.mean([f["ellipsoid"] for f in usable])),
+        "kinds": kinds,
+    }
+
+
+def best(med: dict[str, np.ndarray], axis: int) -> str:
+    cv = {k: v for k, v in med.items() if k.startswith("OpenCV") and np.isfinite(v[axis])}
+    return min(cv, key=lambda k: cv[k][axis])
+
+
+def pct(lo_hi: tuple[float, float] | float) -> str:
+    if isinstance(lo_hi, tuple):
+        return f"{100 * lo_hi[0]:.1f}-{100 * lo_hi[1]:.1f}"
+    return f"{100 * lo_hi:.1f}"
+
+
+def in_band(x: float) -> bool:
+    return COVERAGE[0] <= x <= COVERAGE[1]
+
+
+def summary_table(
+    cells: list[tuple[tuple[str, str, int], list[dict[str, Any]]]], ours: list[str]
+) -> dict[str, int]:
+    """The main table: per configuration and variant, the medians, the ratios to the best
+    OpenCV method, the targets and the coverage; returns the counts of targets met."""
+    print(
+        "| arm | setup | poses | variant | rotation (deg) | best OpenCV rotation | ratio | "
+        "translation (mm) | best OpenCV translation | ratio | targets (t <= 0.8, r <= 1.0) | "
+        "95% per axis, rotation (%) | translation (%) | 6-dof 95% ellipsoid (%) | failed | kind |"
+    )
+    print("|---|---|---:|---|---:|---|---:|---:|---|---:|---|---:|---:|---:|---:|---|")
+    met = {"translation": 0, "rotation": 0, "both": 0, "ellipsoid": 0, "axes": 0, "rows": 0}
+    for (arm, setup, n), results in cells:
+        med = medians(results)
+        br, bt = best(med, 0), best(med, 1)
+        for name in ours:
+            rr, rt = med[name][0] / med[br][0], med[name][1] / med[bt][1]
+            cov = coverage(results, name)
+            ok_t, ok_r = rt <= TARGET_TRANSLATION, rr <= TARGET_ROTATION
+            met["rows"] += 1
+            met["translation"] += ok_t
+            met["rotation"] += ok_r
+            met["both"] += ok_t and ok_r
+            cells_cov = "- | - | -"
+            if cov["n"]:
+                cells_cov = f"{pct(cov['rot'])} | {pct(cov['trans'])} | {pct(cov['ellipsoid'])}"
+                met["ellipsoid"] += in_band(cov["ellipsoid"])
+                met["axes"] += all(in_band(x) for x in (*cov["rot"], *cov["trans"]))
+            verdict = f"t {'met' if ok_t else 'missed'}, r {'met' if ok_r else 'missed'}"
+            print(
+                f"| {arm} | {setup} | {n} | {name} | {med[name][0]:.4f} | {med[br][0]:.4f} "
+                f"({br[7:]}) | {rr:.2f} | {med[name][1]:.3f} | {med[bt][1]:.3f} ({bt[7:]}) | "
+                f"{rt:.2f} | {verdict} | {cells_cov} | {cov['failed']} | "
+                f"{', '.join(cov['kinds']) or '-'} |"
+            )
+    return met
+
+
+def methods_table(cells: list[tuple[tuple[str, str, int], list[dict[str, Any]]]]) -> None:
+    """Every method's medians, rotation (deg) / translation (mm), per configuration."""
+    configs = [c for c, _ in cells]
+    meds = [medians(r) for _, r in cells]
+    names = list(dict.fromkeys(k for m in meds for k in m))
+    print("| method | " + " | ".join(f"{a} {s} {n}" for a, s, n in configs) + " |")
+    print("|---|" + "---:|" * len(configs))
+    for name in names:
+        row = [
+            f"{m[name][0]:.4f} / {m[name][1]:.3f}" if name in m and np.all(np.isfinite(m[name]))
+            else "-"
+            for m in meds
+        ]  # fmt: skip
+        print(f"| {name} | " + " | ".join(row) + " |")
+
+
+def run_cells(args: argparse.Namespace, level: str, variants: dict[str, dict[str, Any]]) -> list:
+    from accuracy import run_trials  # the same folder: run as a script
+
+    cells = []
+    for arm in args.arms:
+        for setup in args.setups:
+            for n in args.poses:
+                tasks = [(arm, setup, n, level, s, variants) for s in range(args.sets)]
+                fn: Any = render_set if args.images else run_set
+                label = f"{level} {arm} {setup} {n} poses"
+                cells.append(((arm, setup, n), run_trials(fn, tasks, args.processes, label)))
+    return cells
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--sets", type=int, default=None, help="sets per configuration (200; 30 with --images)"
+    )
+    parser.add_argument("--arms", nargs="+", choices=list(ARMS), default=list(ARMS))
+    parser.add_argument("--setups", nargs="+", choices=SETUPS, default=list(SETUPS))
+    parser.add_argument(
+        "--poses",
+        nargs="+",
+        type=int,
+        default=None,
+        help="poses per set (10 20 40; 12 with --images)",
+    )
+    parser.add_argument("--levels", nargs="+", choices=list(LEVELS), default=["realistic"])
+    parser.add_argument(
+        "--variant",
+        action="append",
+        default=[],
+        metavar="NAME=JSON",
+        help="a handeye variant: keywords of handeye.calibrate as a JSON object",
+    )
+    parser.add_argument("--processes", type=int, default=1)
+    parser.add_argument("--images", action="store_true", help="rendered image sets (slow)")
+    parser.add_argument("--smoke", action="store_true", help="a tiny run for the test suite")
+    args = parser.parse_args()
+    variants = dict(IMAGE_VARIANTS if args.images else VARIANTS)
+    for text in args.variant:
+        name, options = parse_variant(text, args.images)
+        variants[name] = options
+    for name, options in variants.items():
+        check_variant(name, options, args.images)
+    if args.smoke:
+        args.sets, args.arms, args.setups = 2, args.arms[:1], args.setups
+        args.poses = [8 if args.images else 10]
+    args.sets = args.sets or (30 if args.images else 200)
+    args.poses = args.poses or ([12] if args.images else list(POSES))
+    if min(args.poses) < 3 or args.sets < 1:
+        sys.exit("--poses must be at least 3 and --sets at least 1")
+    import cv2
+
+    ours = list(variants)
+    print(
+        f"{args.sets} seeded sets per configuration; OpenCV {cv2.__version__}; handeye "
+        f"{handeye.__version__}; variants: "
+        + json.dumps(variants)
+        + (f"; rendered images of {IMAGE_BOARD}" if args.images else "")
+        + ("; SMOKE run" if args.smoke else "")
+    )
+    started = time.perf_counter()
+    for level in args.levels:
+        cells = run_cells(args, level, variants)
+        print(f"\n### Level `{level}`: {LEVELS[level].describe()}\n")
+        print(f"X error, median over {args.sets} sets per configuration.\n")
+        met = summary_table(cells, ours)
+        rows = met["rows"]
+        print(
+            f"\nTargets over {rows} rows: translation <= {TARGET_TRANSLATION}x best OpenCV in "
+            f"{met['translation']}, rotation <= {TARGET_ROTATION}x in {met['rotation']}, both in "
+            f"{met['both']}; 6-dof ellipsoid coverage in 90-97% in {met['ellipsoid']}, every "
+            f"axis in 90-97% in {met['axes']}.\n"
+        )
+        print("All methods, median rotation (deg) / translation (mm):\n")
+        methods_table(cells)
+    print(
+        f"\n({time.perf_counter() - started:.0f} s; levels: "
+        + json.dumps({k: asdict(LEVELS[k]) for k in args.levels})
+        + ")"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
