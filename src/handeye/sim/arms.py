@@ -77,9 +77,12 @@ __all__ = [
     "RenderedArmSet",
     "board_visible",
     "draw_kinematic_error",
+    "get_arm",
     "inverse",
     "render_arm_images",
+    "sag",
     "simulate_arm",
+    "views",
 ]
 
 Array = NDArray[np.float64]
@@ -249,6 +252,7 @@ ARMS: dict[str, Arm] = _arms()
 
 
 def get_arm(arm: Arm | str) -> Arm:
+    """The arm of :data:`ARMS` named ``arm`` (an :class:`Arm` is returned as it is)."""
     if isinstance(arm, Arm):
         return arm
     if arm not in ARMS:
