@@ -21,7 +21,9 @@ Per configuration (arm x setup x number of poses) over ``--sets`` seeded sets, o
   ``Y = T_base_cam``, and X is then the SE(3) average of ``inv(T_base_gripper) Y T_cam_target``),
   named ``NAME (base2gripper)``.
 
-Reported: the median X rotation error (deg) and translation error (mm) of every method; the best
+Reported: the median X rotation error (deg) and translation error (mm) of every method, and the
+floor (``auto`` on the reported robot poses and the exact camera poses: what the robot's
+systematic error alone leaves); the best
 OpenCV method (lowest median, chosen separately for rotation and translation) and handeye's
 ratios to it (targets: translation <= 0.8, rotation <= 1.0); the COVERAGE of handeye's reported
 uncertainty of X: the share of sets whose truth is inside the 95% interval per tangent axis of
@@ -246,7 +248,19 @@ def run_set(task: tuple[str, str, int, str, int, dict[str, dict[str, Any]]]) -> 
         cover[name] = uncertainty(cal, d.X)
     for name, X in opencv_all(d.T_base_gripper, d.T_cam_target, setup).items():
         errors[f"OpenCV {name}"] = x_errors(X, d.X)
+    errors[FLOOR] = x_errors(floor_X(d, setup), d.X)
     return {"errors": errors, "cover": cover}
+
+
+#: The floor: ``auto`` on the reported robot poses and the EXACT camera poses.
+FLOOR = "floor (auto, camera exact)"
+
+
+def floor_X(d: Any, setup: str) -> np.ndarray:
+    """X from the reported robot poses and the true camera poses: the error the robot's
+    systematic error alone leaves, whatever the camera; its part that is the same at every pose
+    (in the flange frame) is absorbed by X and no method on these poses can remove it."""
+    return handeye.calibrate(d.T_base_gripper, d.true_T_cam_target, setup=setup, force=True).X
 
 
 def render_set(task: tuple[str, str, int, str, int, dict[str, dict[str, Any]]]) -> dict[str, Any]:
