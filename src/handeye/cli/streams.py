@@ -292,6 +292,8 @@ def run_stream_simulation(args: argparse.Namespace, levels: list[float]) -> int:
 
     if args.time_offset == "auto":
         raise InputError("simulate --stream: --time-offset takes a number of seconds")
+    if getattr(args, "arm", None) is not None:
+        raise InputError("--stream cannot be combined with --arm")
     if args.format == "mat4":
         raise InputError("simulate --stream writes stamps: choose csv, tum, json or yaml")
     if any(j < 0 for j in args.jitter):
