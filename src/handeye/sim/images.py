@@ -11,9 +11,11 @@ origin, looking down its z axis, with its x axis roughly against the target's. T
 (:mod:`handeye.vision.boards`) has z *into* the printed side and its origin at a corner, so the
 board sits at ``S = T_target_board``, a half turn about y through the centre ``c`` of the
 corners, ``S = (Ry(pi), -Ry(pi) c)``: the board's x axis then points to the right in most images
-(as the detector orders a symmetric chessboard), z away from the camera. The truth written
-is that of the board frame: eye-in-hand ``Y = T_base_target S``, eye-to-hand ``X = T_gripper_target
-S``, and ``T_cam_board = T_cam_target S``.
+(as the detector orders a symmetric chessboard), z away from the camera. Single markers
+(:class:`~handeye.vision.boards.MarkerBoard`) have z out of the printed side (OpenCV's marker
+frame): a half turn about z, ``S = (Rz(pi), -Rz(pi) c)``, x right and z towards the camera.
+The truth written is that of the board frame: eye-in-hand ``Y = T_base_target S``, eye-to-hand
+``X = T_gripper_target S``, and ``T_cam_board = T_cam_target S``.
 
 A distorted view. A pixel ``u`` of the distorted image sees the ray of its undistorted position
 ``u' = K undistort(u)`` (OpenCV's iterative inverse of the distortion model). The board is rendered
@@ -50,6 +52,7 @@ from handeye.vision.boards import (
     Board,
     CharucoBoard,
     Chessboard,
+    MarkerBoard,
     parse_board,
     render_view,
     require_opencv,
@@ -152,7 +155,8 @@ def board_frame(board: Board | str) -> Array:
     docstring)."""
     board = parse_board(board)
     c = board.object_points.mean(axis=0)
-    R = matrix_from_rotvec(np.array([0.0, np.pi, 0.0]))
+    axis = [0.0, 0.0, np.pi] if isinstance(board, MarkerBoard) else [0.0, np.pi, 0.0]
+    R = matrix_from_rotvec(np.array(axis))
     return transform_from(R, -R @ c)
 
 
@@ -240,6 +244,8 @@ def _padding(board: Board) -> float:
         return board.square_m
     if isinstance(board, AprilGrid):
         return board.spacing_ratio * board.tag_m
+    if isinstance(board, MarkerBoard):  # the white quiet zone drawn around each marker
+        return 0.25 * max(m.side_m for m in board.markers)
     raise InputError(f"board {board.spec} cannot be rendered")
 
 
@@ -309,7 +315,7 @@ def render_image_set(
     n:
         Number of images.
     board:
-        A chessboard, ChArUco or AprilGrid board (or SPEC).
+        A chessboard, ChArUco, AprilGrid or marker board (or SPEC).
     setup:
         ``"eye-in-hand"`` or ``"eye-to-hand"``.
     intrinsics:

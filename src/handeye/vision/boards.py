@@ -12,6 +12,12 @@ SPEC strings (fields separated by ``:``; sizes in metres):
   side TAG_M (outer edge of the 2-bit black border) separated by ``SPACING_RATIO * TAG_M``;
   the dictionary defaults to ``DICT_APRILTAG_36h11``. Kalibr's ``tagCols``, ``tagRows``,
   ``tagSize``, ``tagSpacing``.
+- ``marker:DICT:ID:SIDE_M[:X_M:Y_M]``: one ArUco or AprilTag marker of dictionary DICT and id ID,
+  SIDE_M the outer edge of its black border (the corners OpenCV's marker detector returns), e.g.
+  ``marker:DICT_APRILTAG_36h11:10:0.048``. Several markers of known ids and sizes on one rigid
+  plate: marker SPECs joined by ``+``, each later one with the position ``X_M:Y_M`` of its centre
+  in the first one's frame (axis-aligned with it, in its plane), e.g.
+  ``marker:DICT_4X4_50:3:0.05+marker:DICT_4X4_50:7:0.05:0.1:0``.
 
 Target frames and corner ids (``object_points[id]``, z = 0):
 
@@ -27,8 +33,15 @@ Target frames and corner ids (``object_points[id]``, z = 0):
   ``2 COLS x 2 ROWS`` tag corners row by row from the origin; tag ``t`` (row ``t // COLS``, column
   ``t % COLS``) owns its lower-left, lower-right, upper-right and upper-left corners
   ``b, b + 1, b + 2 COLS + 1, b + 2 COLS`` with ``b = 4 COLS (t // COLS) + 2 (t % COLS)``.
+- marker: OpenCV's marker frame (``SOLVEPNP_IPPE_SQUARE``, ``cv2.aruco``'s pose): origin at the
+  centre of the first marker, x right, y up on the printed marker (up is the top of OpenCV's
+  marker image), z out of the printed side (towards the camera). Marker k of the list (centre
+  ``(x, y)``, side ``s``) owns the ids ``4k .. 4k + 3``: its top-left, top-right, bottom-right and
+  bottom-left corners ``(x -+ s/2, y +- s/2, 0)``, OpenCV's corner order.
 
-When is the corner ordering ambiguous? ChArUco and AprilGrid corners carry marker ids, so never.
+When is the corner ordering ambiguous? ChArUco, AprilGrid and marker corners carry marker ids,
+so never (a single marker's pose keeps IPPE's two-fold ambiguity of a small plane, which the
+robot motion resolves as for any board: :mod:`handeye.vision.selection`).
 A chessboard is the same pattern after a rotation about its centre normal when the rotation maps
 the corner grid onto itself *and* keeps every square's colour: by 180 degrees when COLS + ROWS
 is even (both odd or both even), and also by 90 and 270 degrees when COLS == ROWS and COLS is
@@ -43,7 +56,7 @@ from __future__ import annotations
 import math
 import re
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from types import ModuleType
 from typing import Any, ClassVar
 
@@ -60,6 +73,8 @@ __all__ = [
     "Board",
     "CharucoBoard",
     "Chessboard",
+    "Marker",
+    "MarkerBoard",
     "parse_board",
     "render_board",
     "render_view",
@@ -85,6 +100,8 @@ _DICT_BY_UPPER = {name.upper(): name for name in DICTIONARIES}
 MIN_PARTIAL_CORNERS = 6
 #: Largest accepted square, marker or tag size; a larger number is almost surely millimetres.
 MAX_SIZE_M = 1.0
+#: Largest accepted distance of a marker's centre from the first marker's (metres).
+MAX_OFFSET_M = 5.0
 
 
 def require_opencv() -> ModuleType:
@@ -294,6 +311,75 @@ class AprilGrid(Board):
         return np.stack([base, base + 1, base + w + 1, base + w], axis=-1)
 
 
+@dataclass(frozen=True)
+class Marker:
+    """One marker of a :class:`MarkerBoard`: dictionary, id, side (metres, the outer edge of the
+    black border) and the centre ``(x_m, y_m)`` in the board's frame."""
+
+    dictionary: str
+    marker_id: int
+    side_m: float
+    x_m: float = 0.0
+    y_m: float = 0.0
+
+    @property
+    def spec(self) -> str:
+        """``marker:DICT:ID:SIDE_M`` (and ``:X_M:Y_M`` when off the origin)."""
+        text = f"marker:{self.dictionary}:{self.marker_id}:{_num(self.side_m)}"
+        if self.x_m or self.y_m:
+            text += f":{_num(self.x_m)}:{_num(self.y_m)}"
+        return text
+
+    @property
+    def corners(self) -> Array:
+        """(4, 3) top-left, top-right, bottom-right, bottom-left corners (y up, z = 0)."""
+        h = 0.5 * self.side_m
+        dx, dy = np.array([-h, h, h, -h]), np.array([h, h, -h, -h])
+        return np.stack([self.x_m + dx, self.y_m + dy, np.zeros(4)], axis=-1)
+
+
+@dataclass(frozen=True)
+class MarkerBoard(Board):
+    """``marker:DICT:ID:SIDE_M[:X_M:Y_M]`` (``+`` between markers): single markers on one plate.
+
+    Marker ``k`` owns corner ids ``4k .. 4k + 3`` (module docstring).
+    """
+
+    markers: tuple[Marker, ...]
+    kind: ClassVar[str] = "marker"
+
+    @property
+    def spec(self) -> str:
+        return "+".join(m.spec for m in self.markers)
+
+    @property
+    def object_points(self) -> Array:
+        return np.concatenate([m.corners for m in self.markers])
+
+    @property
+    def min_corners(self) -> int:
+        """One marker's four corners."""
+        return 4
+
+    def scaled(self, factor: float) -> MarkerBoard:
+        """The same plate with every size and position times ``factor``."""
+        return MarkerBoard(
+            tuple(
+                replace(m, side_m=m.side_m * factor, x_m=m.x_m * factor, y_m=m.y_m * factor)
+                for m in self.markers
+            )
+        )
+
+    def marker_corner_ids(self, dictionary: str, marker_ids: npt.ArrayLike) -> NDArray[np.int64]:
+        """Corner ids (n, 4) of detected ``marker_ids`` of ``dictionary``; -1 rows for markers
+        that are not on the plate."""
+        index = {(m.dictionary, m.marker_id): k for k, m in enumerate(self.markers)}
+        k = np.array([index.get((dictionary, int(i)), -1) for i in np.ravel(marker_ids)])
+        out = 4 * k[:, None] + np.arange(4)
+        out[k < 0] = -1
+        return out.astype(np.int64).reshape(-1, 4)
+
+
 # ---------------------------------------------------------------------------------------------
 # SPEC parsing
 
@@ -301,6 +387,7 @@ _GRAMMAR = {
     "chessboard": "chessboard:COLSxROWS:SQUARE_M (or chessboard:auto:SQUARE_M)",
     "charuco": "charuco:SQUARES_XxSQUARES_Y:SQUARE_M:MARKER_M:DICT",
     "aprilgrid": "aprilgrid:COLSxROWS:TAG_M:SPACING_RATIO[:DICT]",
+    "marker": "marker:DICT:ID:SIDE_M[:X_M:Y_M] (several joined by +)",
 }
 _SIZE = re.compile(r"^\s*(\d+)\s*[xX]\s*(\d+)\s*$")
 
@@ -322,8 +409,10 @@ def parse_board(spec: str | Board) -> Board:
     if kind not in _GRAMMAR:
         raise InputError(
             f"board spec {spec!r}: unknown board type {fields[0]!r}; "
-            "expected chessboard, charuco or aprilgrid"
+            "expected chessboard, charuco or aprilgrid, or marker for single markers"
         )
+    if kind == "marker":
+        return _parse_markers(spec)
     n_fields = {"chessboard": (3,), "charuco": (5,), "aprilgrid": (4, 5)}[kind]
     if len(fields) not in n_fields:
         raise InputError(
@@ -375,6 +464,60 @@ def parse_board(spec: str | Board) -> Board:
             f"{dictionary} has {DICTIONARIES[dictionary]}"
         )
     return AprilGrid(cols, rows, tag, ratio, dictionary)
+
+
+def _parse_markers(spec: str) -> MarkerBoard:
+    """``marker:DICT:ID:SIDE_M[:X_M:Y_M]`` items joined by ``+``: the first at the origin unless
+    placed, every later one placed; ids unique; squares that do not overlap."""
+    markers: list[Marker] = []
+    for k, item in enumerate(spec.strip().split("+")):
+        fields = [f.strip() for f in item.split(":")]
+        where = f"board spec {spec!r}" + (f", marker {k + 1}" if "+" in spec else "")
+        if fields[0].lower() != "marker" or len(fields) not in (4, 6):
+            raise InputError(f"{where}: expected {_GRAMMAR['marker']}, got {item.strip()!r}")
+        if k > 0 and len(fields) != 6:
+            raise InputError(
+                f"{where}: a marker after the first needs its centre X_M:Y_M in the first "
+                f"marker's frame (metres), e.g. {item.strip()}:0.1:0"
+            )
+        dictionary = _dictionary(spec, fields[1])
+        try:
+            marker_id = int(fields[2])
+        except ValueError:
+            raise InputError(f"{where}: marker id {fields[2]!r} is not an integer") from None
+        if not 0 <= marker_id < DICTIONARIES[dictionary]:
+            raise InputError(
+                f"{where}: marker id {marker_id} is not in {dictionary} "
+                f"(ids 0 to {DICTIONARIES[dictionary] - 1})"
+            )
+        side = _size_m(spec, fields[3], "marker side")
+        x = y = 0.0
+        if len(fields) == 6:
+            x, y = (_number(spec, f, "marker centre", "metres, e.g. 0.1") for f in fields[4:])
+            if max(abs(x), abs(y)) > MAX_OFFSET_M:
+                raise InputError(
+                    f"{where}: marker centre ({fields[4]}, {fields[5]}) m is implausible; "
+                    "positions are in metres"
+                )
+        markers.append(Marker(dictionary, marker_id, side, x, y))
+    _check_layout(spec, markers)
+    return MarkerBoard(tuple(markers))
+
+
+def _check_layout(spec: str, markers: list[Marker]) -> None:
+    seen: set[tuple[str, int]] = set()
+    for k, m in enumerate(markers):
+        key = (m.dictionary, m.marker_id)
+        if key in seen:
+            raise InputError(f"board spec {spec!r}: marker {m.marker_id} of {m.dictionary} twice")
+        seen.add(key)
+        for j, other in enumerate(markers[:k]):
+            reach = 0.5 * (m.side_m + other.side_m)
+            if abs(m.x_m - other.x_m) < reach and abs(m.y_m - other.y_m) < reach:
+                raise InputError(
+                    f"board spec {spec!r}: markers {j + 1} and {k + 1} overlap (centres "
+                    f"({_num(other.x_m)}, {_num(other.y_m)}) and ({_num(m.x_m)}, {_num(m.y_m)}))"
+                )
 
 
 def _counts(spec: str, text: str, what: str, minimum: int) -> tuple[int, int]:
@@ -449,7 +592,23 @@ def _black(board: Board, x: Array, y: Array) -> NDArray[np.bool_]:
         return _black_charuco(board, x, y)
     if isinstance(board, AprilGrid):
         return _black_aprilgrid(board, x, y)
+    if isinstance(board, MarkerBoard):
+        return _black_markers(board, x, y)
     raise InputError(f"board {board.spec} cannot be drawn")
+
+
+def _black_markers(board: MarkerBoard, x: Array, y: Array) -> NDArray[np.bool_]:
+    """OpenCV's marker images (1-bit border), y up on the page: page row 0 is marker row 0."""
+    out = np.zeros(len(x), dtype=bool)
+    for m in board.markers:
+        bits = _marker_bits(m.dictionary, m.marker_id, 1)
+        n = len(bits)
+        cell = m.side_m / n
+        col = np.floor((x - (m.x_m - 0.5 * m.side_m)) / cell).astype(np.int64)
+        row = np.floor(((m.y_m + 0.5 * m.side_m) - y) / cell).astype(np.int64)
+        inside = (col >= 0) & (col < n) & (row >= 0) & (row < n)
+        out[inside] = bits[row[inside], col[inside]]
+    return out
 
 
 def _black_charuco(board: CharucoBoard, x: Array, y: Array) -> NDArray[np.bool_]:
@@ -516,6 +675,11 @@ def _extent(board: Board) -> tuple[float, float, float, float]:
         pitch = (1.0 + board.spacing_ratio) * board.tag_m
         m = board.spacing_ratio * board.tag_m + 0.5 * board.tag_m
         return -m, board.cols * pitch + m, -m, board.rows * pitch + m
+    if isinstance(board, MarkerBoard):  # a white quiet zone of a quarter side around each
+        lo = np.array([[m.x_m - 0.75 * m.side_m, m.y_m - 0.75 * m.side_m] for m in board.markers])
+        hi = np.array([[m.x_m + 0.75 * m.side_m, m.y_m + 0.75 * m.side_m] for m in board.markers])
+        (xa, ya), (xb, yb) = lo.min(axis=0), hi.max(axis=0)
+        return float(xa), float(xb), float(ya), float(yb)
     raise InputError(f"board {board.spec} cannot be drawn")
 
 
@@ -536,7 +700,7 @@ def render_board(
     board = parse_board(board)
     x0, x1, y0, y1 = _extent(board)
     w, h = math.ceil((x1 - x0) * px_per_m), math.ceil((y1 - y0) * px_per_m)
-    if isinstance(board, AprilGrid):  # page y is up: image rows go down from y1
+    if isinstance(board, (AprilGrid, MarkerBoard)):  # page y is up: image rows go down from y1
         H = np.array([[px_per_m, 0, -x0 * px_per_m - 0.5], [0, -px_per_m, y1 * px_per_m - 0.5]])
     else:
         H = np.array([[px_per_m, 0, -x0 * px_per_m - 0.5], [0, px_per_m, -y0 * px_per_m - 0.5]])
@@ -572,10 +736,12 @@ def _render(
     x0, x1, y0, y1 = _extent(board)
     offsets = (np.arange(supersample) + 0.5) / supersample - 0.5
     ou, ov = (a.ravel() for a in np.meshgrid(offsets, offsets))
-    image = np.empty((h, w), dtype=np.uint8)
-    rows_per_chunk = max(1, 2_000_000 // (w * supersample**2))
-    for r0 in range(0, h, rows_per_chunk):
-        v, u = np.mgrid[r0 : min(h, r0 + rows_per_chunk), 0:w].astype(np.float64)
+    image = np.full((h, w), background, dtype=np.uint8)
+    (c0, c1), (r0_, r1_) = _footprint(H_px_target, (x0, x1, y0, y1), (w, h))
+    width = c1 - c0
+    rows_per_chunk = max(1, 2_000_000 // (max(width, 1) * supersample**2))
+    for r0 in range(r0_, r1_, rows_per_chunk):
+        v, u = np.mgrid[r0 : min(r1_, r0 + rows_per_chunk), c0:c1].astype(np.float64)
         su = (u[..., None] + ou).ravel()
         sv = (v[..., None] + ov).ravel()
         q = Hinv @ np.stack([su, sv, np.ones_like(su)])
@@ -586,5 +752,22 @@ def _render(
         value = np.full(su.shape, float(background))
         value[on_board] = np.where(_black(board, x[on_board], y[on_board]), 0.0, 255.0)
         block = value.reshape(*u.shape, supersample**2).mean(axis=-1)
-        image[r0 : r0 + len(u)] = np.rint(block).astype(np.uint8)
+        image[r0 : r0 + len(u), c0:c1] = np.rint(block).astype(np.uint8)
     return image
+
+
+def _footprint(
+    H_px_target: Array, extent: tuple[float, float, float, float], size: tuple[int, int]
+) -> tuple[tuple[int, int], tuple[int, int]]:
+    """Column and row ranges ``[start, stop)`` of the pixels the printed area can touch: the
+    bounding box of its projected corners (one pixel more each way) when all four are in front
+    of the camera (the image of a plane's convex quadrilateral is their hull), else the image."""
+    w, h = size
+    x0, x1, y0, y1 = extent
+    q = H_px_target @ np.array([[x0, x1, x1, x0], [y0, y0, y1, y1], [1.0, 1.0, 1.0, 1.0]])
+    if not np.all(q[2] > 0):
+        return (0, w), (0, h)
+    u, v = q[0] / q[2], q[1] / q[2]
+    c0, c1 = max(0, math.floor(u.min()) - 1), min(w, math.ceil(u.max()) + 2)
+    r0, r1 = max(0, math.floor(v.min()) - 1), min(h, math.ceil(v.max()) + 2)
+    return (c0, max(c0, c1)), (r0, max(r0, r1))

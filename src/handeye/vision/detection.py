@@ -18,6 +18,11 @@ Detectors (chosen by accuracy and speed measured on the real ``kuka_2`` images, 
   (corners that move further are dropped). On synthetic views (tags of 25-70 px) this gives
   0.033 px RMS; a 0.4 x window 1.0 px, and OpenCV's own refinements 2-3 px
   (``CORNER_REFINE_APRILTAG`` 0.7 px, and it lost most tags).
+- marker (single markers, :class:`~handeye.vision.boards.MarkerBoard`): ``cv2.aruco.ArucoDetector``
+  per dictionary (1-bit border), the markers of the plate kept (an id seen twice is dropped), and
+  each corner refined by :func:`refine_marker_corners`: the four edges of the black border located
+  to sub-pixel precision and intersected. A marker's corner is an L-junction, on which
+  ``cornerSubPix`` is biased towards the inside; the edges are not (``benchmarks/boards.py``).
 
 Images run in a thread pool: OpenCV releases the GIL, and its own thread pool is set to one
 thread meanwhile (``cv2.setNumThreads``, restored afterwards). Measured on 2 cores for the 28
@@ -57,6 +62,7 @@ from handeye.vision.boards import (
     Board,
     CharucoBoard,
     Chessboard,
+    MarkerBoard,
     parse_board,
     require_opencv,
 )
@@ -70,6 +76,7 @@ __all__ = [
     "detect_board",
     "find_chessboard_size",
     "list_images",
+    "refine_marker_corners",
     "resolve_board",
 ]
 
@@ -315,6 +322,8 @@ def _detect_one(path: Path, board: Board, limits: ImageLimits | None) -> Detecti
         points, ids, reason = _detect_charuco(gray, board)
     elif isinstance(board, AprilGrid):
         points, ids, reason = _detect_aprilgrid(gray, board)
+    elif isinstance(board, MarkerBoard):
+        points, ids, reason = _detect_markers(gray, board)
     else:
         raise InputError(f"board {board.spec} cannot be detected")
     if reason:
@@ -451,6 +460,121 @@ def _detect_aprilgrid(
     if k < board.min_corners:
         return (*_NONE, f"too few corners: {k} < {board.min_corners}")
     return np.concatenate(points).astype(np.float64), np.concatenate(ids), ""
+
+
+def _detect_markers(
+    gray: NDArray[np.uint8], board: MarkerBoard
+) -> tuple[Array, NDArray[np.int64], str]:
+    cv2 = require_opencv()
+    points, ids = [], []
+    for name in dict.fromkeys(m.dictionary for m in board.markers):
+        dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, name))
+        params = cv2.aruco.DetectorParameters()
+        params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_NONE
+        corners, marker_ids, _ = cv2.aruco.ArucoDetector(dictionary, params).detectMarkers(gray)
+        if marker_ids is None or len(marker_ids) == 0:
+            continue
+        tags = np.asarray(marker_ids, dtype=np.int64).reshape(-1)
+        quads = np.asarray(corners, dtype=np.float64).reshape(-1, 4, 2)
+        corner_ids = board.marker_corner_ids(name, tags)
+        counts = Counter(tags.tolist())
+        cells = dictionary.markerSize + 2
+        for tag, quad, cid in zip(tags, quads, corner_ids, strict=True):
+            if cid[0] < 0 or counts[int(tag)] > 1:
+                continue
+            refined = refine_marker_corners(gray, quad, cells)
+            if refined is not None:
+                points.append(refined)
+                ids.append(cid)
+    if not ids:
+        return (*_NONE, "marker not found")
+    return np.concatenate(points), np.concatenate(ids), ""
+
+
+def refine_marker_corners(
+    gray: NDArray[np.uint8], quad: Array, cells: int, *, passes: int = 2
+) -> Array | None:
+    r"""The corners (4, 2) of a marker's black border, refined from its four edges.
+
+    Each edge between two corners ``quad`` (4, 2) is sampled along its middle 70%, one sample a
+    pixel; at each sample the grey profile across the edge is read (bilinear, quarter-pixel
+    steps, out to ``EDGE_REACH`` x the border width ``b = side / cells`` on both sides, at least
+    2 px) and the edge is placed at the centroid of the profile's positive gradient (dark inside,
+    light outside), the step's position for any symmetric blur. A line is fitted to these points
+    (total least squares, refitted without the points beyond three median deviations), and each
+    corner is the intersection of its two edges' lines. ``passes`` repeats this from the refined
+    corners, so that the profiles are centred on the edge. None when an edge has too few points
+    or a corner moves by more than ``max(2, b)`` pixels (no marker edge there).
+    """
+    quad = np.asarray(quad, dtype=np.float64).reshape(4, 2)
+    start = quad
+    for _ in range(passes):
+        border = float(np.linalg.norm(np.roll(quad, -1, axis=0) - quad, axis=1).mean()) / cells
+        found = [
+            _edge_line(gray, quad[k], quad[(k + 1) % 4], quad.mean(axis=0), border)
+            for k in range(4)
+        ]
+        lines = [line for line in found if line is not None]
+        if len(lines) < 4:
+            return None
+        quad = np.array([_intersect(lines[k - 1], lines[k]) for k in range(4)])
+        if not np.all(np.isfinite(quad)) or np.abs(quad - start).max() > max(2.0, border):
+            return None
+    return quad
+
+
+#: Reach of the edge profiles of :func:`refine_marker_corners`, in border widths.
+EDGE_REACH = 0.75
+
+
+def _edge_line(
+    gray: NDArray[np.uint8], a: Array, b: Array, centre: Array, border: float
+) -> tuple[Array, Array] | None:
+    """The ``(point, direction)`` line of the dark-to-light edge near the segment ``a``-``b``."""
+    cv2 = require_opencv()
+    length = float(np.linalg.norm(b - a))
+    d = (b - a) / length
+    n = np.array([d[1], -d[0]])
+    if np.dot(centre - a, n) > 0:
+        n = -n  # n points out of the marker
+    reach = max(2.0, EDGE_REACH * border)
+    steps = np.arange(-reach, reach + 1e-9, 0.25)
+    t = np.linspace(0.15, 0.85, max(6, round(0.7 * length)))
+    base = a + t[:, None] * (b - a)
+    grid = (base[:, None, :] + steps[None, :, None] * n).reshape(1, -1, 2).astype(np.float32)
+    profile = cv2.remap(gray, grid[..., 0], grid[..., 1], cv2.INTER_LINEAR).astype(np.float64)
+    grad = np.clip(np.diff(profile.reshape(len(t), len(steps)), axis=1), 0.0, None)
+    weight = grad.sum(axis=1)
+    ok = weight > 1e-9
+    if np.count_nonzero(ok) < 4:
+        return None
+    offset = (grad[ok] @ (0.5 * (steps[1:] + steps[:-1]))) / weight[ok]
+    return _fit_line(base[ok] + offset[:, None] * n)
+
+
+def _fit_line(points: Array) -> tuple[Array, Array]:
+    """``(point, direction)`` of the total-least-squares line, refitted without outliers."""
+    keep = np.ones(len(points), dtype=bool)
+    for _ in range(2):
+        mean = points[keep].mean(axis=0)
+        _, _, vt = np.linalg.svd(points[keep] - mean)
+        normal = vt[1]
+        r = (points - mean) @ normal
+        mad = float(np.median(np.abs(r[keep] - np.median(r[keep]))))
+        keep = np.abs(r) <= max(3.0 * 1.4826 * mad, 0.05)
+        if np.count_nonzero(keep) < 3:
+            break
+    return mean, vt[0]
+
+
+def _intersect(first: tuple[Array, Array], second: tuple[Array, Array]) -> Array:
+    """The point where two ``(point, direction)`` lines cross (NaN when parallel)."""
+    (p, u), (q, v) = first, second
+    A = np.column_stack([u, -v])
+    if abs(np.linalg.det(A)) < 1e-9:
+        return np.full(2, np.nan)
+    s = np.linalg.solve(A, q - p)
+    return np.asarray(p + s[0] * u, dtype=np.float64)
 
 
 def _quality(gray: NDArray[np.uint8], points: Array) -> tuple[float, float]:

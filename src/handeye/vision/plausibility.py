@@ -138,7 +138,9 @@ def check_board_spec(
 
 def scaled_spec(board: Board, scale: float) -> str:
     """The SPEC of ``board`` with every size (the fields in metres) times ``scale``, to three
-    significant digits."""
+    significant digits (a board with its own ``scaled``, e.g. a marker plate, scales itself)."""
+    if hasattr(board, "scaled"):
+        return str(board.scaled(float(f"{scale:.3g}")).spec)
     spec: Any = board  # every board is a frozen dataclass
     sizes = {
         f.name: float(f"{getattr(spec, f.name) * scale:.3g}")
