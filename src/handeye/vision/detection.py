@@ -541,9 +541,9 @@ def _edge_line(
     steps = np.arange(-reach, reach + 1e-9, 0.25)
     t = np.linspace(0.15, 0.85, max(6, round(0.7 * length)))
     base = a + t[:, None] * (b - a)
-    grid = (base[:, None, :] + steps[None, :, None] * n).reshape(1, -1, 2).astype(np.float32)
+    grid = (base[:, None, :] + steps[None, :, None] * n).astype(np.float32)  # (k, s, 2)
     profile = cv2.remap(gray, grid[..., 0], grid[..., 1], cv2.INTER_LINEAR).astype(np.float64)
-    grad = np.clip(np.diff(profile.reshape(len(t), len(steps)), axis=1), 0.0, None)
+    grad = np.clip(np.diff(profile, axis=1), 0.0, None)
     weight = grad.sum(axis=1)
     ok = weight > 1e-9
     if np.count_nonzero(ok) < 4:
