@@ -61,6 +61,7 @@ def run(args: argparse.Namespace) -> int:
     for path in args.output:
         write_sheet(sheet.board, args.paper, path, dpi=args.dpi)
         w, h = sheet.paper_mm
-        print(f"wrote {path}: {sheet.board.spec} on {sheet.paper} ({w:g} x {h:g} mm)")
+        size = "" if "mm" in sheet.paper else f" ({w:g} x {h:g} mm)"
+        print(f"wrote {path}: {sheet.board.spec} on {sheet.paper}{size}")
     print("print at 100% (no fit to page) and check that the ruler measures 100 mm")
     return 0

@@ -84,6 +84,8 @@ MARGIN_MM = 8.0
 CAPTION_MM = 26.0
 #: Caption text height (millimetres) and the ruler's line width.
 TEXT_MM = 3.2
+#: Mean width of a caption character in font sizes (Helvetica's is about 0.55).
+TEXT_WIDTH = 0.6
 LINE_MM = 0.3
 PT_PER_MM = 72.0 / 25.4
 _CUSTOM = re.compile(r"^\s*(\d+(?:\.\d*)?)\s*[xX]\s*(\d+(?:\.\d*)?)\s*(?:mm)?\s*$")
@@ -111,6 +113,9 @@ class Sheet:
         ``(x, y)`` of the ruler's 0 mark (the centre of its first tick, on its base line).
     texts:
         Caption lines ``(x_mm, y_mm of the baseline, text)``.
+    text_mm:
+        Their font size (millimetres): ``TEXT_MM``, smaller when the longest line would not fit
+        the page's width.
     T_page_target:
         3 x 3: ``(x_mm, y_mm, 1) = T_page_target @ (x_m, y_m, 1)`` for target-plane points.
     """
@@ -122,6 +127,7 @@ class Sheet:
     ruler_mm: Array
     ruler_origin_mm: tuple[float, float]
     texts: tuple[tuple[float, float, str], ...]
+    text_mm: float
     T_page_target: Array
 
     def page_points(self, points_m: NDArray[np.float64]) -> Array:
@@ -239,12 +245,8 @@ def _sizes_text(board: Board) -> str:
             f"{mm(board.spacing_ratio * board.tag_m)}, {board.dictionary}"
         )
     if isinstance(board, MarkerBoard):
-        sides = sorted({m.side_m for m in board.markers})
-        ids = ", ".join(str(m.marker_id) for m in board.markers)
-        return (
-            f"{len(board.markers)} marker(s) {ids} of {board.markers[0].dictionary}, side "
-            f"{' / '.join(mm(s) for s in sides)} (outer edge of the black border)"
-        )
+        each = ", ".join(f"{m.dictionary} {m.marker_id} of {mm(m.side_m)}" for m in board.markers)
+        return f"marker {each} (the outer edge of the black border)"
     raise InputError(f"board {board.spec} cannot be printed")
 
 
@@ -310,6 +312,11 @@ def layout_sheet(board: Board | str, paper: str = "A4") -> Sheet:
         ruler_mm=_ruler(ruler_x, ruler_y),
         ruler_origin_mm=(ruler_x, ruler_y),
         texts=texts,
+        text_mm=min(
+            TEXT_MM,
+            (w - 2 * MARGIN_MM - 2.0)
+            / (TEXT_WIDTH * max(len(t) for t in (x[2] for x in texts[:3]))),
+        ),
         T_page_target=T,
     )
 
@@ -358,7 +365,7 @@ def svg_text(sheet: Sheet) -> str:
     for x, y, text in sheet.texts:
         lines.append(
             f'<text x="{_f(x)}" y="{_f(y)}" font-family="Helvetica, Arial, sans-serif" '
-            f'font-size="{_f(TEXT_MM)}" fill="#000000">{_escape_xml(text)}</text>'
+            f'font-size="{_f(sheet.text_mm)}" fill="#000000">{_escape_xml(text)}</text>'
         )
     lines.append("</svg>")
     return "\n".join(lines) + "\n"
@@ -378,7 +385,9 @@ def pdf_bytes(sheet: Sheet) -> bytes:
         ops.append(f"{_f(x)} {_f(h - y - rh)} {_f(rw)} {_f(rh)} re")
     ops.append("f")
     for x, y, text in sheet.texts:
-        ops.append(f"BT /F1 {_f(TEXT_MM)} Tf {_f(x)} {_f(h - y)} Td ({_pdf_string(text)}) Tj ET")
+        ops.append(
+            f"BT /F1 {_f(sheet.text_mm)} Tf {_f(x)} {_f(h - y)} Td ({_pdf_string(text)}) Tj ET"
+        )
     content = zlib.compress("\n".join(ops).encode("latin-1"))
     title = _pdf_string(sheet.board.spec)
     objects = [
@@ -430,7 +439,10 @@ def raster(sheet: Sheet, dpi: float = 300.0) -> NDArray[np.uint8]:
     image = np.rint(255.0 * (1.0 - np.clip(ink, 0.0, 1.0))).astype(np.uint8)
     cv2 = require_opencv()
     for x, y, text in sheet.texts:
-        scale = TEXT_MM * px / 22.0  # Hershey simplex capitals are about 22 units high
+        scale = sheet.text_mm * px / 22.0  # Hershey simplex capitals are about 22 units high
+        room = (sheet.paper_mm[0] - MARGIN_MM - x) * px
+        width = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, 1.0, 1)[0][0]
+        scale = min(scale, room / max(width, 1))
         thick = max(1, round(scale * 1.5))
         cv2.putText(
             image,
