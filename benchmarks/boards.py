@@ -334,7 +334,7 @@ def run_set(seed: int, n: int) -> dict:
 
 
 def part_marker(args: argparse.Namespace) -> None:
-    sets, n = (1, 6) if args.smoke else (args.sets, args.images)
+    sets, n = (1, 5) if args.smoke else (args.sets, args.images)
     print(f"## One tag, eye-to-hand: X error over {sets} sets of {n} views\n")
     X: dict[str, list[tuple[float, float]]] = defaultdict(list)
     corners: dict[str, list[np.ndarray]] = defaultdict(list)

@@ -184,11 +184,15 @@ def test_rasterised_sheet_detected_with_the_printed_spec(
     assert printed is not None
     board = parse_board(printed[1])
     assert board == parse_board(spec)
+    # the raster's board region with 12 mm of white around it (the whole page is slow to search)
+    lo = np.floor((sheet.rects_mm[:, :2].min(axis=0) - 12) * PX_MM).astype(int)
+    hi = np.ceil((sheet.rects_mm[:, :2] + sheet.rects_mm[:, 2:]).max(axis=0) + 12) * PX_MM
     page = tmp_path / "page.png"
-    cv2.imwrite(str(page), np.rint(raster).astype(np.uint8))
+    crop = raster[lo[1] : int(hi[1]), lo[0] : int(hi[0])]
+    cv2.imwrite(str(page), np.rint(crop).astype(np.uint8))
     (det,) = detect_board([page], board, workers=1)
     assert det.found
-    mm = (det.image_points + 0.5) / PX_MM
+    mm = (det.image_points + lo + 0.5) / PX_MM
     truth_mm = sheet.page_points(board.object_points[det.ids])
     assert np.abs(mm - truth_mm).max() < 0.02  # 0.14 px of the raster
     if len(det.ids) > 4:

@@ -31,7 +31,7 @@ def test_boards_benchmark_smoke() -> None:
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert float(cells[2]) < 0.01 and float(cells[4]) < 0.01  # page and marker size, mm
     assert cells[6] == "1/1" and float(cells[7]) < 0.1  # the view's corner RMS, px
-    assert "## One tag, eye-to-hand: X error over 1 sets of 6 views" in out
+    assert "## One tag, eye-to-hand: X error over 1 sets of 5 views" in out
     ours = next(line for line in out.splitlines() if line.startswith("| ours |"))
     assert float(ours.split("|")[4]) < 1.0  # translation median, mm
     assert "ours / best OpenCV, median:" in out
