@@ -21,8 +21,10 @@ Detectors (chosen by accuracy and speed measured on the real ``kuka_2`` images, 
 - marker (single markers, :class:`~handeye.vision.boards.MarkerBoard`): ``cv2.aruco.ArucoDetector``
   per dictionary (1-bit border), the markers of the plate kept (an id seen twice is dropped), and
   each corner refined by :func:`refine_marker_corners`: the four edges of the black border located
-  to sub-pixel precision and intersected. A marker's corner is an L-junction, on which
-  ``cornerSubPix`` is biased towards the inside; the edges are not (``benchmarks/boards.py``).
+  to sub-pixel precision and intersected. A marker's corner is an L-junction, where
+  ``cornerSubPix`` (``CORNER_REFINE_SUBPIX``) and ``CORNER_REFINE_APRILTAG`` miss the true corner
+  by about half a pixel on rendered views; the edges' intersection does not
+  (``benchmarks/boards.py``).
 
 Images run in a thread pool: OpenCV releases the GIL, and its own thread pool is set to one
 thread meanwhile (``cv2.setNumThreads``, restored afterwards). Measured on 2 cores for the 28
