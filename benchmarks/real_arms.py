@@ -32,14 +32,16 @@ three translation axes, and inside the 95% ellipsoid of all six (chi-square(6));
 
 ``--images``: rendered image sets instead (a 9x6 chessboard of 25 mm squares through
 ``handeye.sim.images``'s camera and degradations; views that show the whole board), ours
-``handeye.vision.calibrate_from_images`` (defaults) against OpenCV's pipeline (``calibrateCamera``
-on the same detections, ``solvePnP``, the seven methods), by the functions of
-``benchmarks/rendered_sets.py``; fewer sets (default 30).
+``handeye.vision.calibrate_from_images`` (:data:`IMAGE_VARIANTS`: the defaults, and
+``robot_noise="auto"``; more with ``--variant``) against OpenCV's pipeline (``calibrateCamera`` on
+the same detections, ``solvePnP``, the methods above), by the functions of
+``benchmarks/rendered_sets.py``; 12 images a set and fewer sets (default 30).
 
 Run: ``python benchmarks/real_arms.py [--sets 200] [--arms ...] [--setups ...] [--poses 10 20 40]
 [--levels realistic] [--variant NAME=JSON] [--processes 1] [--images] [--smoke]``. Tables
-(markdown) go to stdout, progress to stderr. ``--smoke`` is the test suite's run (two sets of one
-small configuration per mode; the figures mean nothing).
+(markdown) go to stdout, progress to stderr. ``--smoke`` is the test suite's run (two sets of the
+first arm, both setups, one pose count; the figures mean nothing). With ``--images`` the level's
+camera noise is not used: the camera's error is that of the images.
 """
 
 from __future__ import annotations
@@ -252,7 +254,12 @@ def run_set(task: tuple[str, str, int, str, int, dict[str, dict[str, Any]]]) -> 
 def render_set(task: tuple[str, str, int, str, int, dict[str, dict[str, Any]]]) -> dict[str, Any]:
     """One rendered image set: ours and every OpenCV method on the same detections."""
     from handeye.sim.arms import board_visible, render_arm_images
-    from handeye.vision import calibrate_from_images, calibrate_intrinsics, detect_board
+    from handeye.vision import (
+        calibrate_from_images,
+        calibrate_intrinsics,
+        detect_board,
+        parse_board,
+    )
     from real_data import opencv_poses
 
     arm, setup, n, level_name, seed, variants = task
@@ -269,8 +276,6 @@ def render_set(task: tuple[str, str, int, str, int, dict[str, dict[str, Any]]]) 
     G = d.T_base_gripper[[det.found for det in dets]]
     errors: dict[str, tuple[float, float]] = {}
     intr = calibrate_intrinsics(found, IMAGE_BOARD)
-    from handeye.vision import parse_board
-
     C = opencv_poses(found, parse_board(IMAGE_BOARD), intr.K, intr.dist)
     for name, X in opencv_all(G, C, setup).items():
         errors[f"OpenCV {name}"] = x_errors(X, rs.X)
