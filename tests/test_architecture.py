@@ -28,6 +28,8 @@ LAYERS = {
     "records": 6,
     "result": 6,
     "calibration": 6,
+    "compare": 6,
+    "planning": 6,
     "handeye": 7,  # the package's __init__: the public names of layers 0-6
     "io": 8,
     "vision": 9,

@@ -10,6 +10,7 @@ import logging
 from handeye import geometry, motions, solvers
 from handeye._version import __version__
 from handeye.calibration import calibrate
+from handeye.compare import compare
 from handeye.diagnostics.doctor import diagnose
 from handeye.errors import (
     CalibrationFailedError,
@@ -19,6 +20,7 @@ from handeye.errors import (
     InputError,
 )
 from handeye.estimation.model import NoiseModel
+from handeye.planning import Plan, plan
 from handeye.result import Calibration, Frames
 
 __all__ = [
@@ -30,11 +32,14 @@ __all__ = [
     "HandEyeError",
     "InputError",
     "NoiseModel",
+    "Plan",
     "__version__",
     "calibrate",
+    "compare",
     "diagnose",
     "geometry",
     "motions",
+    "plan",
     "solvers",
 ]
 

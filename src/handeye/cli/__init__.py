@@ -38,7 +38,7 @@ Then:        handeye calibrate --robot robot.csv --camera camera.csv -o result.j
 
 def build_parser() -> argparse.ArgumentParser:
     from handeye import __version__
-    from handeye.cli import calibrate, check, convert, demo, detect, simulate
+    from handeye.cli import calibrate, check, compare, convert, demo, detect, plan, simulate
 
     parser = argparse.ArgumentParser(
         prog="handeye",
@@ -48,7 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"handeye {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks of errors")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in (calibrate, detect, check, simulate, convert, demo):
+    for module in (calibrate, detect, check, simulate, convert, demo, plan, compare):
         module.add_parser(commands)
     for sub in commands.choices.values():  # --debug after the command too
         sub.add_argument(

@@ -32,6 +32,7 @@ from handeye.cli.detect import (
     detect_with_progress,
     read_robot,
 )
+from handeye.compare import covariance_dict
 from handeye.diagnostics.doctor import convention_error
 from handeye.errors import CalibrationFailedError, ConventionError, InputError
 from handeye.estimation.model import LOSSES
@@ -247,6 +248,7 @@ def run(args: argparse.Namespace) -> int:
     calibration = calibration.with_warnings(*notes)
     result = calibration.to_dict()
     result["inputs"] = inputs.description
+    result.update(covariance_dict(calibration))  # the 12x12 that handeye compare reads
     written = write_outputs(
         result, calibration, output=args.output, report=args.report, exports=exports
     )

@@ -1,0 +1,550 @@
+r"""Which poses to record next: an optimal design on the Fisher information of the model that
+``auto`` fits (:func:`plan`).
+
+The information. Under the absolute-pose likelihood of :mod:`handeye.estimation.likelihood`,
+pose i adds to the information about ``theta = (X, Y)`` (12 tangent parameters) the matrix
+
+.. math::
+    \mathcal{I}_i = J_i^T \Sigma_i^{-1} J_i, \qquad
+    \Sigma_i = \sigma_{r,rot}^2 A_{rot,i} A_{rot,i}^T + \sigma_{r,trans}^2 A_{trans,i}
+    A_{trans,i}^T + \mathrm{diag}(\sigma_{c,rot}^2 I_3, \sigma_{c,trans}^2 I_3),
+
+``J_i`` (6 x 12) the Jacobian of the camera-side residual with respect to theta and ``A_i`` how
+the robot's pose noise enters it (:func:`~handeye.estimation.likelihood.chain_residual_model`):
+the true gripper pose marginalised, so that ``sum_i I_i`` is the Schur complement ``S`` of the
+maximum-likelihood fit (:func:`~handeye.estimation.likelihood.information`) and ``S^-1`` its
+covariance. A pose's information has rank 6 at most: ``I_i = F_i F_i^T``, ``F_i = J_i^T
+L_i^{-T}`` with ``Sigma_i = L_i L_i^T``.
+
+The design. Candidate poses are the views a user can take: the camera on a cap above the
+target (its +z side) at ``distance_m``, the line of sight ``tilt_deg`` from the target's
+normal, aimed near its centre, rolled within ``roll_deg`` about the line of sight; the gripper
+pose follows from the current X and Y (eye-in-hand ``G = Y V X^-1``, eye-to-hand ``G = Y V^-1
+X^-1``, ``V = T_target_cam``); candidates outside the workspace box (gripper positions), beyond
+the rotation limit (from the mean recorded orientation) or rejected by a ``feasible`` filter
+(e.g. the arm's inverse kinematics) are dropped. The poses are chosen GREEDILY, one at a time,
+each the candidate that most improves the criterion given the information so far ``M``:
+
+- ``"D"`` (D-optimal, the default): the largest gain of ``log det``, ``log det(I_6 + F^T M^-1
+  F)`` (the matrix determinant lemma): the volume of the joint confidence region of X and Y;
+- ``"worst"``: the smallest largest eigenvalue of the covariance of X after the pose (Woodbury
+  update), its rotation scaled by ``lever_m`` (a rotation error seen as the displacement it
+  causes at the camera-target distance), so the worst direction of X, in metres.
+
+Greedy selection is not the exact optimum of the subset problem (NP-hard), but ``log det`` is
+submodular, so the greedy design is within ``1 - 1/e`` of the optimal gain; docs/benchmarks.md
+measures it against random poses. Before the first pose the information is singular: a weak
+prior (1-sigma ``prior_rotation_deg``, ``prior_translation_m``) makes the criterion defined; it
+is never part of a predicted sigma. The predicted 1-sigma of X after each added pose is from
+``M^-1`` (NaN while a component is undetermined).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+from numpy.typing import NDArray
+
+from handeye.errors import InputError
+from handeye.estimation.model import NoiseModel
+from handeye.geometry import matrix_from_rotvec, rotvec_from_matrix, transform_from
+from handeye.geometry.se3 import RandomLike, _rng, transform_inverse
+from handeye.result import Calibration
+
+__all__ = ["Plan", "ViewConstraints", "plan", "pose_information", "weakest_direction"]
+
+Array = NDArray[np.float64]
+Criterion = Literal["D", "worst"]
+Feasible = Callable[[Array], NDArray[np.bool_]]
+
+#: The noise assumed for a first plan, without recorded poses: robot 0.02 deg / 0.2 mm, camera
+#: 0.05 deg / 0.5 mm (PnP on a board), 1-sigma per axis.
+DEFAULT_NOISE = NoiseModel.from_degrees_mm(0.02, 0.2, 0.05, 0.5)
+
+
+@dataclass(frozen=True)
+class ViewConstraints:
+    """What a candidate pose must satisfy (module docstring).
+
+    Attributes
+    ----------
+    distance_m:
+        Camera-target distance range.
+    tilt_deg:
+        Range of the angle between the line of sight and the target's normal.
+    roll_deg:
+        Largest roll about the line of sight (180: any).
+    aim_m:
+        1-sigma of the aim point's offset from the target's centre, in its plane.
+    workspace_min, workspace_max:
+        (3,) the box of gripper positions (base frame, metres); None: around the recorded
+        poses (their bounding box grown by ``margin_m``), or no box without recorded poses.
+    margin_m:
+        How far the default box reaches beyond the recorded poses.
+    max_rotation_deg:
+        Largest angle of a candidate's gripper orientation from the mean recorded one (None:
+        no limit).
+    """
+
+    distance_m: tuple[float, float] = (0.3, 0.8)
+    tilt_deg: tuple[float, float] = (0.0, 40.0)
+    roll_deg: float = 180.0
+    aim_m: float = 0.02
+    workspace_min: tuple[float, float, float] | None = None
+    workspace_max: tuple[float, float, float] | None = None
+    margin_m: float = 0.1
+    max_rotation_deg: float | None = None
+
+    def __post_init__(self) -> None:
+        lo, hi = self.distance_m
+        if not (0 < lo <= hi):
+            raise InputError(f"distance_m must be 0 < min <= max; got {self.distance_m}")
+        a, b = self.tilt_deg
+        if not (0 <= a <= b < 90):
+            raise InputError(f"tilt_deg must be 0 <= min <= max < 90; got {self.tilt_deg}")
+        if not (0 <= self.roll_deg <= 180):
+            raise InputError(f"roll_deg must be within 0-180; got {self.roll_deg}")
+        if (self.workspace_min is None) != (self.workspace_max is None):
+            raise InputError("give both workspace_min and workspace_max, or neither")
+        if (
+            self.workspace_min is not None
+            and self.workspace_max is not None
+            and np.any(np.asarray(self.workspace_min) > np.asarray(self.workspace_max))
+        ):
+            raise InputError(
+                f"workspace_min {self.workspace_min} exceeds workspace_max "
+                f"{self.workspace_max} on some axis"
+            )
+
+
+@dataclass(frozen=True, eq=False)
+class Plan:
+    """The result of :func:`plan`.
+
+    Attributes
+    ----------
+    setup, criterion:
+        As asked.
+    T_base_gripper:
+        (N, 4, 4) the proposed robot poses, in the order chosen.
+    T_cam_target:
+        (N, 4, 4) what the camera should then see (through the current X and Y).
+    sigma_rotation_deg, sigma_translation_mm:
+        (N + 1, 3) the predicted 1-sigma of X per axis: row 0 with the recorded poses alone
+        (NaN if undetermined), row k after the first k proposed poses.
+    sigma_Y_rotation_deg, sigma_Y_translation_mm:
+        The same for Y.
+    target, poses_needed:
+        The asked largest 1-sigma of X ``(rotation_deg, translation_mm)`` and the number of
+        proposed poses that reach it (greedy, up to ``max_poses``; None: not reached), or None.
+    n_recorded, n_candidates, n_feasible:
+        Recorded poses used, candidates drawn, candidates within the constraints.
+    X, Y, noise:
+        The transforms and noise levels the information was evaluated at.
+    seconds:
+        The planner's time (the ``feasible`` filter included).
+    """
+
+    setup: str
+    criterion: str
+    T_base_gripper: Array
+    T_cam_target: Array
+    sigma_rotation_deg: Array
+    sigma_translation_mm: Array
+    sigma_Y_rotation_deg: Array
+    sigma_Y_translation_mm: Array
+    X: Array
+    Y: Array
+    noise: NoiseModel
+    n_recorded: int
+    n_candidates: int
+    n_feasible: int
+    seconds: float
+    target: tuple[float, float] | None = None
+    poses_needed: int | None = None
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+    def to_dict(self) -> dict[str, Any]:
+        def rows(a: Array) -> list[list[float | None]]:
+            return [[None if np.isnan(v) else float(v) for v in r] for r in a]
+
+        return {
+            "setup": self.setup,
+            "criterion": self.criterion,
+            "n_recorded": self.n_recorded,
+            "n_planned": len(self.T_base_gripper),
+            "n_candidates": self.n_candidates,
+            "n_feasible": self.n_feasible,
+            "seconds": self.seconds,
+            "predicted_X": {
+                "std_rotation_deg": rows(self.sigma_rotation_deg),
+                "std_translation_mm": rows(self.sigma_translation_mm),
+            },
+            "predicted_Y": {
+                "std_rotation_deg": rows(self.sigma_Y_rotation_deg),
+                "std_translation_mm": rows(self.sigma_Y_translation_mm),
+            },
+            "target": None if self.target is None else list(self.target),
+            "poses_needed": self.poses_needed,
+            "notes": list(self.notes),
+        }
+
+    def __str__(self) -> str:
+        lines = [
+            f"handeye plan ({self.setup}, {self.criterion}-optimal, greedy): "
+            f"{len(self.T_base_gripper)} poses from {self.n_feasible} feasible of "
+            f"{self.n_candidates} candidates, {self.n_recorded} recorded, {self.seconds:.2f} s",
+            "  poses   largest 1-sigma of X: rotation deg   translation mm",
+        ]
+        for k, (r, t) in enumerate(
+            zip(self.sigma_rotation_deg, self.sigma_translation_mm, strict=True)
+        ):
+            label = "recorded" if k == 0 else f"+{k}"
+            rot = "undetermined" if np.isnan(r).any() else f"{np.max(r):.4f}"
+            tr = "undetermined" if np.isnan(t).any() else f"{np.max(t):.3f}"
+            lines.append(f"  {label:>8}   {rot:>30}   {tr:>14}")
+        if self.target is not None:
+            need = (
+                f"{self.poses_needed} poses"
+                if self.poses_needed is not None
+                else "not reached within the limit"
+            )
+            lines.append(f"  to reach {self.target[0]:g} deg / {self.target[1]:g} mm: {need}")
+        lines.extend(f"  note: {n}" for n in self.notes)
+        return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------------------------
+# the information of a pose
+
+
+def pose_information(
+    T_base_gripper: Array, T_cam_target: Array, X: Array, Y: Array, setup: str, noise: NoiseModel
+) -> Array:
+    """The factors ``F_i`` (n, 12, 6) of each pose's information ``I_i = F_i F_i^T`` about
+    (X, Y) (module docstring); ``sum_i F_i F_i^T`` is
+    :func:`~handeye.estimation.likelihood.information` at the same poses."""
+    from handeye.estimation.likelihood import chain_residual_model
+
+    _, A_rot, A_trans, J = chain_residual_model(T_base_gripper, T_cam_target, X, Y, setup)
+    s = noise.as_array()
+    cam = np.diag(np.r_[np.full(3, s[2] ** 2), np.full(3, s[3] ** 2)])
+    Sigma = (
+        s[0] ** 2 * A_rot @ np.swapaxes(A_rot, 1, 2)
+        + s[1] ** 2 * A_trans @ np.swapaxes(A_trans, 1, 2)
+        + cam
+    )
+    L = np.linalg.cholesky(Sigma)
+    return np.asarray(np.swapaxes(np.linalg.solve(L, J), 1, 2), dtype=np.float64)
+
+
+def _sigmas(M: Array) -> Array:
+    """(12,) the 1-sigma of each parameter under information ``M``; NaN where ``M`` leaves it
+    undetermined (a null direction touches it)."""
+    from handeye.estimation.engine import covariance_of, solve_reduced
+
+    _, _, null = solve_reduced(M, np.zeros(len(M)))
+    sd = np.sqrt(np.clip(np.diag(covariance_of(M)), 0.0, None))
+    if len(null):
+        touched = np.any(np.abs(null) > 1e-6, axis=0)
+        sd = np.where(touched, np.nan, sd)
+    return np.asarray(sd, dtype=np.float64)
+
+
+# --------------------------------------------------------------------------------------------
+# candidates
+
+
+def _views(n: int, gen: np.random.Generator, c: ViewConstraints) -> Array:
+    """``T_target_cam`` (n, 4, 4) of candidate views (module docstring); uniform on the cap."""
+    ca, cb = np.cos(np.radians(c.tilt_deg))
+    tilt = np.arccos(gen.uniform(cb, ca, n))
+    azimuth = gen.uniform(-np.pi, np.pi, n)
+    eye = gen.uniform(*c.distance_m, n)[:, None] * np.stack(
+        [np.sin(tilt) * np.cos(azimuth), np.sin(tilt) * np.sin(azimuth), np.cos(tilt)], -1
+    )
+    aim = gen.normal(0.0, c.aim_m, (n, 3)) * [1.0, 1.0, 0.0]
+    z = aim - eye
+    z /= np.linalg.norm(z, axis=-1, keepdims=True)
+    x = np.cross([0.0, -1.0, 0.0], z)
+    x /= np.linalg.norm(x, axis=-1, keepdims=True)
+    R = np.stack([x, np.cross(z, x), z], axis=-1)
+    roll = matrix_from_rotvec(
+        np.outer(gen.uniform(-1.0, 1.0, n) * np.radians(c.roll_deg), [0.0, 0.0, 1.0])
+    )
+    return transform_from(R @ roll, eye)
+
+
+def _candidates(
+    n: int,
+    gen: np.random.Generator,
+    c: ViewConstraints,
+    X: Array,
+    Y: Array,
+    setup: str,
+    recorded: Array | None,
+    feasible: Feasible | None,
+) -> tuple[Array, Array]:
+    """Candidate gripper poses within the constraints and the camera poses they give."""
+    V = _views(n, gen, c)
+    C = transform_inverse(V)
+    G = (Y @ V if setup == "eye-in-hand" else Y @ C) @ transform_inverse(X)
+    keep = np.ones(n, dtype=bool)
+    lo, hi = c.workspace_min, c.workspace_max
+    if lo is None and recorded is not None and len(recorded):
+        p = recorded[:, :3, 3]
+        lo, hi = p.min(axis=0) - c.margin_m, p.max(axis=0) + c.margin_m
+    if lo is not None and hi is not None:
+        p = G[:, :3, 3]
+        keep &= np.all((p >= np.asarray(lo)) & (p <= np.asarray(hi)), axis=1)
+    if c.max_rotation_deg is not None and recorded is not None and len(recorded):
+        from handeye.geometry import average_transforms
+
+        mean = average_transforms(recorded)[:3, :3]
+        angle = np.linalg.norm(rotvec_from_matrix(mean.T @ G[:, :3, :3]), axis=-1)
+        keep &= angle <= np.radians(c.max_rotation_deg)
+    if feasible is not None and keep.any():
+        idx = np.flatnonzero(keep)
+        ok = np.asarray(feasible(G[idx]), dtype=bool)
+        if ok.shape != idx.shape:
+            raise InputError(
+                f"feasible(...) must return one bool per pose: got shape {ok.shape} for "
+                f"{len(idx)} poses"
+            )
+        keep[idx] = ok
+    return G[keep], C[keep]
+
+
+# --------------------------------------------------------------------------------------------
+# the greedy design
+
+
+def _prior(rotation_deg: float, translation_m: float) -> Array:
+    return np.diag(
+        np.tile(np.r_[np.full(3, np.radians(rotation_deg) ** -2), np.full(3, translation_m**-2)], 2)
+    )
+
+
+def _scores(M: Array, F: Array, criterion: Criterion, lever_m: float) -> Array:
+    """The criterion of adding each candidate (larger is better)."""
+    Minv = np.linalg.inv(M)
+    K = np.eye(6) + np.swapaxes(F, 1, 2) @ Minv @ F  # (m, 6, 6)
+    if criterion == "D":
+        return np.asarray(np.linalg.slogdet(K)[1], dtype=np.float64)
+    MF = Minv @ F  # (m, 12, 6)
+    C = Minv - MF @ np.linalg.solve(K, np.swapaxes(MF, 1, 2))
+    w = np.r_[np.full(3, lever_m), np.ones(3)]
+    CX = C[:, :6, :6] * np.outer(w, w)
+    return -np.asarray(np.linalg.eigvalsh(CX)[:, -1], dtype=np.float64)
+
+
+def _greedy(
+    M0: Array, F: Array, k: int, criterion: Criterion, lever_m: float, prior: Array
+) -> tuple[list[int], list[Array]]:
+    """Indices of ``k`` candidates chosen one at a time, and the information after each."""
+    M = M0.copy()
+    chosen: list[int] = []
+    infos = []
+    free = np.ones(len(F), dtype=bool)
+    for _ in range(min(k, len(F))):
+        idx = np.flatnonzero(free)
+        best = idx[int(np.argmax(_scores(M + prior, F[idx], criterion, lever_m)))]
+        M = M + F[best] @ F[best].T
+        free[best] = False
+        chosen.append(int(best))
+        infos.append(M.copy())
+    return chosen, infos
+
+
+def _start(
+    T_base_gripper: npt.ArrayLike | None,
+    T_cam_target: npt.ArrayLike | None,
+    calibration: Calibration | None,
+    setup: str,
+    X: npt.ArrayLike | None,
+    Y: npt.ArrayLike | None,
+    noise: NoiseModel | None,
+) -> tuple[Array, Array, NoiseModel, Array, Array | None, str]:
+    """X, Y, the noise, the information of the recorded poses, the recorded gripper poses and
+    the setup: from a calibration, from poses (calibrated with ``auto``), or nominal."""
+    from handeye.calibration import calibrate
+    from handeye.estimation.likelihood import information
+
+    if calibration is None and T_base_gripper is not None:
+        if T_cam_target is None:
+            raise InputError("give both T_base_gripper and T_cam_target (or neither)")
+        calibration = calibrate(T_base_gripper, T_cam_target, setup=setup)
+    if calibration is not None:
+        G, C = calibration.T_base_gripper, calibration.T_cam_target
+        if G is None or C is None or calibration.noise is None:
+            raise InputError("plan needs a calibration of method 'auto' (with its poses)")
+        model = calibration.noise.model if noise is None else noise
+        keep = calibration.inliers
+        M0 = information(
+            G[keep], C[keep], calibration.X, calibration.Y, setup=calibration.setup, noise=model
+        )
+        return calibration.X, calibration.Y, model, M0, G[keep], calibration.setup
+    if setup not in ("eye-in-hand", "eye-to-hand"):
+        raise InputError(f"unknown setup {setup!r}; expected one of: eye-in-hand, eye-to-hand")
+    from handeye.validation import check_transforms
+
+    Xn, Yn = nominal_geometry(setup)
+    X_ = Xn if X is None else np.asarray(X, dtype=np.float64)
+    Y_ = Yn if Y is None else np.asarray(Y, dtype=np.float64)
+    check_transforms(X_[None], "X")
+    check_transforms(Y_[None], "Y")
+    return X_, Y_, DEFAULT_NOISE if noise is None else noise, np.zeros((12, 12)), None, setup
+
+
+def nominal_geometry(setup: str) -> tuple[Array, Array]:
+    """The nominal X and Y of a first plan: eye-in-hand, the camera 5 cm out along the flange's
+    z and looking along it, the target 0.5 m in front of the base on the table (its +z up);
+    eye-to-hand, the target 2 cm out on the flange facing out, the camera 1 m above the point
+    0.5 m in front of the base, looking down."""
+    if setup == "eye-in-hand":
+        return transform_from(np.eye(3), [0.0, 0.0, 0.05]), transform_from(
+            np.eye(3), [0.5, 0.0, 0.0]
+        )
+    down = matrix_from_rotvec([np.pi, 0.0, 0.0])
+    return transform_from(np.eye(3), [0.0, 0.0, 0.02]), transform_from(down, [0.5, 0.0, 1.0])
+
+
+def plan(
+    T_base_gripper: npt.ArrayLike | None = None,
+    T_cam_target: npt.ArrayLike | None = None,
+    *,
+    n_poses: int = 10,
+    setup: str = "eye-in-hand",
+    calibration: Calibration | None = None,
+    X: npt.ArrayLike | None = None,
+    Y: npt.ArrayLike | None = None,
+    noise: NoiseModel | None = None,
+    criterion: Criterion = "D",
+    constraints: ViewConstraints | None = None,
+    feasible: Feasible | None = None,
+    target: tuple[float, float] | None = None,
+    max_poses: int = 60,
+    candidates: int = 2000,
+    lever_m: float | None = None,
+    prior_rotation_deg: float = 30.0,
+    prior_translation_m: float = 0.5,
+    rng: RandomLike = 0,
+) -> Plan:
+    """Propose the next ``n_poses`` robot poses that most reduce the uncertainty of X and Y
+    (module docstring).
+
+    Parameters
+    ----------
+    T_base_gripper, T_cam_target:
+        (n, 4, 4) the poses recorded so far (calibrated with ``auto`` first), or None.
+    calibration:
+        Instead of poses: a calibration of ``auto`` (its X, Y, noise and poses are used).
+    setup, X, Y, noise:
+        Without recorded poses: the setup and the nominal X and Y (default
+        :func:`nominal_geometry`) and noise (default :data:`DEFAULT_NOISE`).
+    criterion:
+        ``"D"`` (D-optimal) or ``"worst"`` (the worst direction of X).
+    constraints:
+        The view, workspace and rotation constraints (:class:`ViewConstraints`).
+    feasible:
+        Optional filter ``feasible(T_base_gripper (m, 4, 4)) -> (m,) bool`` (e.g. the arm's
+        reachability).
+    target:
+        ``(rotation_deg, translation_mm)``: also find how many proposed poses bring the largest
+        1-sigma of X within it (greedy, up to ``max_poses``).
+    candidates:
+        Candidate views drawn.
+    lever_m:
+        The rotation's lever for ``"worst"`` (default the middle of the distance range).
+    prior_rotation_deg, prior_translation_m:
+        The weak prior that makes the criterion defined before X and Y are determined.
+    rng:
+        Seed or generator of the candidates.
+
+    Returns
+    -------
+    Plan
+
+    Examples
+    --------
+    >>> p = plan(n_poses=6, rng=0)
+    >>> p.T_base_gripper.shape, bool(np.isfinite(p.sigma_rotation_deg[-1]).all())
+    ((6, 4, 4), True)
+    """
+    start = time.perf_counter()
+    if n_poses < 1:
+        raise InputError(f"n_poses must be at least 1; got {n_poses}")
+    if criterion not in ("D", "worst"):
+        raise InputError(f"unknown criterion {criterion!r}; expected 'D' or 'worst'")
+    if target is not None and not (target[0] > 0 and target[1] > 0):
+        raise InputError(f"target sigma must be > 0 deg and > 0 mm; got {target}")
+    c = ViewConstraints() if constraints is None else constraints
+    X_, Y_, model, M0, recorded, setup_ = _start(
+        T_base_gripper, T_cam_target, calibration, setup, X, Y, noise
+    )
+    G, C = _candidates(candidates, _rng(rng), c, X_, Y_, setup_, recorded, feasible)
+    if len(G) < n_poses:
+        raise InputError(
+            f"only {len(G)} of {candidates} candidate poses satisfy the constraints (view, "
+            f"workspace, rotation, feasibility); {n_poses} asked: widen the constraints"
+        )
+    F = pose_information(G, C, X_, Y_, setup_, model)
+    lever = float(np.mean(c.distance_m)) if lever_m is None else lever_m
+    prior = _prior(prior_rotation_deg, prior_translation_m)
+    k = max(n_poses, max_poses if target is not None else 0)
+    chosen, infos = _greedy(M0, F, k, criterion, lever, prior)
+    sd = np.array([_sigmas(M) for M in [M0, *infos]])
+    rot, trans = np.degrees(sd[:, 0:3]), 1e3 * sd[:, 3:6]
+    needed = None
+    if target is not None:
+        ok = np.flatnonzero(
+            (np.nanmax(np.where(np.isnan(rot), np.inf, rot), axis=1) <= target[0])
+            & (np.nanmax(np.where(np.isnan(trans), np.inf, trans), axis=1) <= target[1])
+        )
+        needed = int(ok[0]) if len(ok) else None
+    m = n_poses + 1
+    return Plan(
+        setup=setup_,
+        criterion=criterion,
+        T_base_gripper=G[chosen[:n_poses]],
+        T_cam_target=C[chosen[:n_poses]],
+        sigma_rotation_deg=rot[:m],
+        sigma_translation_mm=trans[:m],
+        sigma_Y_rotation_deg=np.degrees(sd[:m, 6:9]),
+        sigma_Y_translation_mm=1e3 * sd[:m, 9:12],
+        X=X_,
+        Y=Y_,
+        noise=model,
+        n_recorded=0 if recorded is None else len(recorded),
+        n_candidates=candidates,
+        n_feasible=len(G),
+        seconds=time.perf_counter() - start,
+        target=target,
+        poses_needed=needed,
+    )
+
+
+def weakest_direction(calibration: Calibration) -> tuple[str, float, Array] | None:
+    """The weakest direction of X: ``("rotation", sigma_deg, axis)`` or ``("translation",
+    sigma_mm, axis)`` with ``axis`` (3,) the unit direction (X's parent frame, the gripper),
+    from the largest eigenvalue of X's covariance (rotation scaled by 0.5 m, a rotation error
+    as the displacement it causes half a metre away); None without a covariance."""
+    cov = calibration.covariance_X
+    if cov is None or np.isnan(cov).any():
+        return None
+    lever = 0.5
+    w = np.r_[np.full(3, lever), np.ones(3)]
+    _, vecs = np.linalg.eigh(cov * np.outer(w, w))
+    v = vecs[:, -1]
+    rot, trans = np.linalg.norm(v[:3]), np.linalg.norm(v[3:])
+    if rot >= trans:
+        axis = v[:3] / rot
+        sigma = float(np.degrees(np.sqrt(axis @ cov[:3, :3] @ axis)))
+        return "rotation", sigma, axis
+    axis = v[3:] / trans
+    return "translation", float(1e3 * np.sqrt(axis @ cov[3:, 3:] @ axis)), axis
