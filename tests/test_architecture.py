@@ -35,6 +35,7 @@ LAYERS = {
     "vision": 9,
     "sim": 10,
     "report": 10,
+    "batch": 10,
     "cli": 11,
     "__main__": 12,
 }

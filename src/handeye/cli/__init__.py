@@ -1,11 +1,11 @@
 """Layer 7: the ``handeye`` command line.
 
 One parser, one module per command (``calibrate``, ``check``, ``detect``, ``simulate``,
-``convert``, ``demo``), each with ``add_parser`` and ``run(args)``. Errors are caught at one
-boundary and printed as one line, with the exit codes of :data:`EXIT_CODES`: a known error as
-``handeye: error: ...`` (2 bad usage or bad input, 1 calibration failed: degenerate motion), any
-other exception as an internal error (3) naming the command; ``--debug`` (before or after the
-command) shows the traceback instead.
+``convert``, ``demo``, ``plan``, ``compare``, ``batch``), each with ``add_parser`` and
+``run(args)``. Errors are caught at one boundary and printed as one line, with the exit
+codes of :data:`EXIT_CODES`: a known error as ``handeye: error: ...`` (2 bad usage or bad
+input, 1 calibration failed: degenerate motion), any other exception as an internal error (3)
+naming the command; ``--debug`` (before or after the command) shows the traceback instead.
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ Then:        handeye calibrate --robot robot.csv --camera camera.csv -o result.j
 
 def build_parser() -> argparse.ArgumentParser:
     from handeye import __version__
-    from handeye.cli import calibrate, check, compare, convert, demo, detect, plan, simulate
+    from handeye.cli import batch, calibrate, check, compare, convert, demo, detect, plan, simulate
 
     parser = argparse.ArgumentParser(
         prog="handeye",
@@ -48,7 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"handeye {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks of errors")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in (calibrate, detect, check, simulate, convert, demo, plan, compare):
+    for module in (calibrate, detect, check, simulate, convert, demo, plan, compare, batch):
         module.add_parser(commands)
     for sub in commands.choices.values():  # --debug after the command too
         sub.add_argument(
