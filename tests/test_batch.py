@@ -39,7 +39,7 @@ def sessions(tmp_path_factory):
 
 def test_a_folder_batch_keeps_the_good_sessions_and_reports_the_bad(sessions, tmp_path, capsys):
     out = tmp_path / "out"
-    code = main(["batch", str(sessions), "-o", str(out), "--workers", "2", "--quiet"])
+    code = main(["batch", str(sessions), "-o", str(out), "--workers", "1", "--quiet"])
     text = capsys.readouterr().out
     assert code == 1 and "3 of 4 sessions calibrated" in text and "failed: bad:" in text
     rows = {r["session"]: r for r in csv.DictReader((out / "summary.csv").open())}
@@ -121,3 +121,10 @@ def test_dask_gives_the_same_results_as_the_local_pool(sessions, tmp_path):
         assert (tmp_path / "dask" / s / "result.json").read_text() == (
             tmp_path / "local" / s / "result.json"
         ).read_text()
+
+
+def test_the_benchmark_runs():
+    from test_benchmarks import run_benchmark
+
+    out = run_benchmark("batch.py", "--smoke", "--executors", "local")
+    assert "| local pool | 8 | 7 | 1 |" in out and "failed alone: s0003" in out, out

@@ -150,3 +150,10 @@ def test_cli_exit_codes(tmp_path, capsys):
     (tmp_path / "d.json").write_text("{not json")
     assert main(["compare", str(a), str(tmp_path / "d.json")]) == 2
     assert "d.json line 1: not valid JSON" in capsys.readouterr().err
+
+
+def test_the_benchmark_runs():
+    from test_benchmarks import run_benchmark
+
+    out = run_benchmark("compare.py", "--smoke")
+    assert "| simulate, camera 0.1 deg / 1 mm | estimated |" in out and "| real arms" in out, out

@@ -156,3 +156,28 @@ def test_cli_plan(tmp_path, capsys):
     assert "cannot tell a pose format" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["plan", "--distance", "0.3"])
+
+
+def test_the_next_pose_hint_reduces_the_weakest_direction(data):
+    from handeye.planning import next_pose_hint
+    from handeye.report.planning import axis_words, planning_hint
+
+    cal = handeye.calibrate(data.T_base_gripper[:6], data.T_cam_target[:6])
+    hint = next_pose_hint(cal)
+    assert hint is not None and 0 < hint.sigma_after < hint.sigma_before
+    assert 0 <= hint.from_pose < 6 and hint.tilt_deg > 0
+    ((title, detail),) = planning_hint(cal)
+    assert "handeye plan --robot" in detail
+    assert title.startswith("Next pose: the weakest direction of X is ")
+    assert f"would reduce it by {100 * hint.reduction:.0f}%" in title
+    assert axis_words(np.array([0.0, -1.0, 0.0])) == "-y"
+    assert axis_words(np.array([0.6, 0.8, 0.0])) == "[0.60, 0.80, 0.00]"
+    tsai = handeye.calibrate(data.T_base_gripper, data.T_cam_target, method="tsai")
+    assert planning_hint(tsai) == []
+
+
+def test_the_benchmark_runs():
+    from test_benchmarks import run_benchmark
+
+    out = run_benchmark("planning.py", "--smoke")
+    assert "5 + 10 planned" in out and "Planner time for 10 poses" in out, out

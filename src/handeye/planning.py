@@ -27,6 +27,8 @@ each the candidate that most improves the criterion given the information so far
 
 - ``"D"`` (D-optimal, the default): the largest gain of ``log det``, ``log det(I_6 + F^T M^-1
   F)`` (the matrix determinant lemma): the volume of the joint confidence region of X and Y;
+- ``"DX"`` (D-optimal on X alone, Ds-optimal): the smallest ``log det`` of the covariance of
+  X after the pose (Y marginalised; Woodbury update of ``M^-1``);
 - ``"worst"``: the smallest largest eigenvalue of the covariance of X after the pose (Woodbury
   update), its rotation scaled by ``lever_m`` (a rotation error seen as the displacement it
   causes at the camera-target distance), so the worst direction of X, in metres.
@@ -56,10 +58,18 @@ from handeye.geometry import matrix_from_rotvec, rotvec_from_matrix, transform_f
 from handeye.geometry.se3 import RandomLike, _rng, transform_inverse
 from handeye.result import Calibration
 
-__all__ = ["Plan", "ViewConstraints", "plan", "pose_information", "weakest_direction"]
+__all__ = [
+    "Hint",
+    "Plan",
+    "ViewConstraints",
+    "next_pose_hint",
+    "plan",
+    "pose_information",
+    "weakest_direction",
+]
 
 Array = NDArray[np.float64]
-Criterion = Literal["D", "worst"]
+Criterion = Literal["D", "DX", "worst"]
 Feasible = Callable[[Array], NDArray[np.bool_]]
 
 #: The noise assumed for a first plan, without recorded poses: robot 0.02 deg / 0.2 mm, camera
@@ -196,7 +206,7 @@ class Plan:
 
     def __str__(self) -> str:
         lines = [
-            f"handeye plan ({self.setup}, {self.criterion}-optimal, greedy): "
+            f"handeye plan ({self.setup}, criterion {self.criterion}, greedy): "
             f"{len(self.T_base_gripper)} poses from {self.n_feasible} feasible of "
             f"{self.n_candidates} candidates, {self.n_recorded} recorded, {self.seconds:.2f} s",
             "  poses   largest 1-sigma of X: rotation deg   translation mm",
@@ -338,6 +348,8 @@ def _scores(M: Array, F: Array, criterion: Criterion, lever_m: float) -> Array:
         return np.asarray(np.linalg.slogdet(K)[1], dtype=np.float64)
     MF = Minv @ F  # (m, 12, 6)
     C = Minv - MF @ np.linalg.solve(K, np.swapaxes(MF, 1, 2))
+    if criterion == "DX":
+        return -np.asarray(np.linalg.slogdet(C[:, :6, :6])[1], dtype=np.float64)
     w = np.r_[np.full(3, lever_m), np.ones(3)]
     CX = C[:, :6, :6] * np.outer(w, w)
     return -np.asarray(np.linalg.eigvalsh(CX)[:, -1], dtype=np.float64)
@@ -448,7 +460,8 @@ def plan(
         Without recorded poses: the setup and the nominal X and Y (default
         :func:`nominal_geometry`) and noise (default :data:`DEFAULT_NOISE`).
     criterion:
-        ``"D"`` (D-optimal) or ``"worst"`` (the worst direction of X).
+        ``"D"`` (D-optimal on X and Y), ``"DX"`` (on X alone) or ``"worst"`` (the worst
+        direction of X).
     constraints:
         The view, workspace and rotation constraints (:class:`ViewConstraints`).
     feasible:
@@ -479,8 +492,8 @@ def plan(
     start = time.perf_counter()
     if n_poses < 1:
         raise InputError(f"n_poses must be at least 1; got {n_poses}")
-    if criterion not in ("D", "worst"):
-        raise InputError(f"unknown criterion {criterion!r}; expected 'D' or 'worst'")
+    if criterion not in ("D", "DX", "worst"):
+        raise InputError(f"unknown criterion {criterion!r}; expected 'D', 'DX' or 'worst'")
     if target is not None and not (target[0] > 0 and target[1] > 0):
         raise InputError(f"target sigma must be > 0 deg and > 0 mm; got {target}")
     c = ViewConstraints() if constraints is None else constraints
@@ -548,3 +561,59 @@ def weakest_direction(calibration: Calibration) -> tuple[str, float, Array] | No
         return "rotation", sigma, axis
     axis = v[3:] / trans
     return "translation", float(1e3 * np.sqrt(axis @ cov[3:, 3:] @ axis)), axis
+
+
+@dataclass(frozen=True)
+class Hint:
+    """The pose that best reduces the weakest direction of X (:func:`next_pose_hint`): the
+    direction (``kind`` "rotation" or "translation", unit ``axis`` in the gripper frame, its
+    1-sigma before and after, degrees or millimetres), the proposed gripper pose, the recorded
+    pose nearest to it in orientation (``from_pose``) and the rotation between them (``tilt_deg``
+    about ``tilt_axis``, in that pose's gripper frame)."""
+
+    kind: str
+    axis: Array
+    sigma_before: float
+    sigma_after: float
+    T_base_gripper: Array
+    from_pose: int
+    tilt_deg: float
+    tilt_axis: Array
+
+    @property
+    def reduction(self) -> float:
+        """The fraction by which the pose reduces the weakest direction's 1-sigma."""
+        return 1.0 - self.sigma_after / self.sigma_before
+
+
+def next_pose_hint(
+    calibration: Calibration, *, candidates: int = 500, rng: RandomLike = 0
+) -> Hint | None:
+    """The candidate view (as :func:`plan` draws them, default constraints) that most reduces
+    the 1-sigma of X along its weakest direction (:func:`weakest_direction`); None when X has no
+    covariance or no candidate fits."""
+    weakest = weakest_direction(calibration)
+    if weakest is None or calibration.T_base_gripper is None:
+        return None
+    kind, _, axis = weakest
+    X, Y, model, M0, recorded, setup = _start(None, None, calibration, "", None, None, None)
+    G, C = _candidates(candidates, _rng(rng), ViewConstraints(), X, Y, setup, recorded, None)
+    if not len(G) or recorded is None:
+        return None
+    F = pose_information(G, C, X, Y, setup, model)
+    Minv = np.linalg.pinv(M0)
+    MF = Minv @ F
+    K = np.eye(6) + np.swapaxes(F, 1, 2) @ MF
+    Cn = Minv - MF @ np.linalg.solve(K, np.swapaxes(MF, 1, 2))
+    part = slice(0, 3) if kind == "rotation" else slice(3, 6)
+    var = np.einsum("i,mij,j->m", axis, Cn[:, part, part], axis)
+    best = int(np.argmin(var))
+    unit = np.degrees if kind == "rotation" else (lambda v: 1e3 * v)
+    after = float(unit(np.sqrt(max(var[best], 0.0))))
+    before = float(unit(np.sqrt(axis @ Minv[part, part] @ axis)))
+    rel = np.swapaxes(recorded[:, :3, :3], 1, 2) @ G[best, :3, :3]  # R_near^T R_new
+    rv = rotvec_from_matrix(rel)
+    near = int(np.argmin(np.linalg.norm(rv, axis=1)))
+    angle = float(np.linalg.norm(rv[near]))
+    tilt_axis = rv[near] / angle if angle > 0 else np.array([0.0, 0.0, 1.0])
+    return Hint(kind, axis, before, after, G[best], near, float(np.degrees(angle)), tilt_axis)

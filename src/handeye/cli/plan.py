@@ -60,7 +60,12 @@ def add_parser(commands: Any) -> None:
     p.add_argument("--setup", choices=SETUPS, default="eye-in-hand")
     p.add_argument("--poses", type=positive_int, default=10, help="poses to propose (10)")
     p.add_argument("-o", "--output", metavar="FILE", help="the proposed robot poses (any format)")
-    p.add_argument("--criterion", choices=("D", "worst"), default="D")
+    p.add_argument(
+        "--criterion",
+        choices=("D", "DX", "worst"),
+        default="D",
+        help="D-optimal on X and Y (D), on X alone (DX), or the worst direction of X (worst)",
+    )
     p.add_argument(
         "--distance", type=_floats(2, "--distance"), default=(0.3, 0.8), metavar="MIN,MAX",
         help="camera-target distance range, metres (0.3,0.8)",

@@ -484,11 +484,14 @@ def _scale(cal: Calibration) -> list[Item]:
 
 def diagnostic_items(result: CalibrationResult, band: Band | None) -> list[Item]:
     """The diagnostics of a result, in reading order."""
+    from handeye.report.planning import planning_hint
+
     cal = result.calibration
     return [
         *_precision_items(result),
         *_adequacy(cal),
         *_scale(cal),
+        *(Item("info", title, detail, key="next-pose") for title, detail in planning_hint(result)),
         *_doctor(cal),
         *_outliers(cal),
         *_observability(cal),

@@ -1,0 +1,152 @@
+"""``handeye.compare``: the false alarm rate of its "moved" test on pairs of calibrations of an
+unchanged rig, and how often it detects a camera that moved by 1 mm and 0.1 deg.
+
+A pair: one rig (X, Y), two pose sets of 20 poses each (the two halves of one simulated set of
+40: other stations, independent noise), each calibrated with ``auto`` (noise levels estimated, or
+given where the table says so), then ``handeye.compare(old, new)`` at the 5% level. For a
+moved camera, the second half's camera poses are those of the camera moved by ``delta``
+(1 mm in a random direction, 0.1 deg about a random axis, in the camera's frame: eye-in-hand
+``X' = X delta``, eye-to-hand ``Y' = Y delta``) from the same true robot poses, with fresh
+camera noise. Setups alternate (even seeds eye-in-hand, odd eye-to-hand).
+
+Regimes: ``handeye.sim.simulate`` with its typical noise (robot 0.02 deg / 0.2 mm, camera 0.1
+deg / 1 mm) and with a precise camera (0.05 deg / 0.5 mm); ``handeye.sim.simulate_arm`` (UR5e,
+Panda, iiwa 14 in turn: the arm's systematic errors, identical in both halves, as for one robot
+recalibrated; camera 0.05 deg / 0.5 mm). Each with the full covariance (Calibration objects, or
+result files with their ``covariance``) and with the per-axis sigmas alone (result files
+without it).
+
+Run: ``PYTHONPATH=src python benchmarks/compare.py [--pairs N] [--processes P] [--smoke]``.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import handeye  # noqa: E402
+from accuracy import run_trials  # noqa: E402
+from handeye.geometry import matrix_from_rotvec, transform_from, transform_inverse  # noqa: E402
+from handeye.sim import Noise, add_noise, simulate  # noqa: E402
+from handeye.sim.arms import ARMS, ArmErrors, simulate_arm  # noqa: E402
+
+REGIMES = {
+    "simulate, camera 0.1 deg / 1 mm": ("sim", Noise(0.02, 0.2, 0.1, 1.0)),
+    "simulate, camera 0.05 deg / 0.5 mm": ("sim", Noise(0.02, 0.2, 0.05, 0.5)),
+    "real arms, camera 0.05 deg / 0.5 mm": ("arm", Noise(0.0, 0.0, 0.05, 0.5)),
+}
+LEVEL = 0.05
+
+
+def pair_data(regime: str, seed: int, n: int) -> tuple:
+    """(setup, X, Y, reported G, true G, measured C, camera noise) of 2n poses."""
+    kind, noise = REGIMES[regime]
+    setup = "eye-in-hand" if seed % 2 == 0 else "eye-to-hand"
+    if kind == "sim":
+        d = simulate(2 * n, setup=setup, noise=noise, rng=seed)
+        return setup, d.X, d.Y, d.T_base_gripper, d.true_T_base_gripper, d.T_cam_target, noise
+    arm = list(ARMS)[seed % len(ARMS)]
+    d = simulate_arm(
+        arm,
+        2 * n,
+        setup=setup,
+        errors=ArmErrors.realistic(),
+        camera_rotation_deg=noise.camera_rotation_deg,
+        camera_translation_mm=noise.camera_translation_mm,
+        rng=seed,
+    )
+    return setup, d.X, d.Y, d.T_base_gripper, d.true_T_base_gripper, d.T_cam_target, noise
+
+
+def moved_camera(setup, X, Y, G_true, noise, gen):
+    """Camera poses (n, 4, 4) seen after the camera moved by 1 mm and 0.1 deg."""
+    axis = gen.standard_normal(3)
+    direction = gen.standard_normal(3)
+    delta = transform_from(
+        matrix_from_rotvec(np.radians(0.1) * axis / np.linalg.norm(axis)),
+        1e-3 * direction / np.linalg.norm(direction),
+    )
+    if setup == "eye-in-hand":
+        C = transform_inverse(X @ delta) @ transform_inverse(G_true) @ Y
+    else:
+        C = transform_inverse(Y @ delta) @ G_true @ X
+    return add_noise(
+        C, np.radians(noise.camera_rotation_deg), noise.camera_translation_mm / 1e3, gen
+    )
+
+
+def trial(task: tuple) -> dict:
+    regime, seed, n, given = task
+    setup, X, Y, G, G_true, C, noise = pair_data(regime, seed, n)
+    model = noise.model() if given and REGIMES[regime][0] == "sim" else None
+    kw = {"setup": setup, "noise": model}
+    a = handeye.calibrate(G[:n], C[:n], **kw)
+    b = handeye.calibrate(G[n:], C[n:], **kw)
+    gen = np.random.default_rng(10_000 + seed)
+    m = handeye.calibrate(G[n:], moved_camera(setup, X, Y, G_true[n:], noise, gen), **kw)
+    out = {}
+    for label, new in (("null", b), ("moved", m)):
+        full = handeye.compare(a, new, alpha=LEVEL)
+        diag = handeye.compare(a.to_dict(), new.to_dict(), alpha=LEVEL)
+        cam = full.camera
+        out[label] = (
+            full.moved,
+            getattr(full, cam).p_value < LEVEL,
+            diag.moved,
+            full.total.statistic,
+        )
+    out["jackknife"] = a.uncertainty is not None and a.uncertainty.kind == "jackknife"
+    return out
+
+
+def table(results: dict, pairs: int) -> None:
+    se = np.sqrt(LEVEL * (1 - LEVEL) / pairs)
+    print(f"\nFalse alarms (unchanged rig) and detections (camera moved 1 mm / 0.1 deg) of "
+          f"handeye.compare at the {LEVEL:.0%} level; {pairs} pairs of 20-pose calibrations "
+          f"per row (binomial SE of a 5% rate: {se:.1%}).\n")  # fmt: skip
+    print(
+        "| data | noise levels | false alarm: X and Y (12 dof) | false alarm: camera only "
+        "(6 dof) | false alarm: per-axis sigmas only | detected: X and Y | detected: camera "
+        "only | detected: per-axis sigmas only | mean chi2 (12 expected) |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
+    for (regime, given), rows in results.items():
+        null = np.array([r["null"][:3] for r in rows], dtype=float)
+        moved = np.array([r["moved"][:3] for r in rows], dtype=float)
+        chi2 = np.mean([r["null"][3] for r in rows])
+        cells = [f"{v:.1%}" for v in (*null.mean(0), *moved.mean(0))]
+        print(f"| {regime} | {'given' if given else 'estimated'} | " + " | ".join(cells)
+              + f" | {chi2:.2f} |")  # fmt: skip
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--pairs", type=int, default=500)
+    parser.add_argument("--poses", type=int, default=20)
+    parser.add_argument("--processes", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--smoke", action="store_true", help="2 pairs per row, one process")
+    args = parser.parse_args()
+    pairs = 2 if args.smoke else args.pairs
+    processes = 1 if args.smoke else args.processes
+    start = time.perf_counter()
+    results = {}
+    rows = [(regime, False) for regime in REGIMES] + [(next(iter(REGIMES)), True)]
+    for regime, given in rows:
+        tasks = [(regime, seed, args.poses, given) for seed in range(pairs)]
+        results[(regime, given)] = run_trials(trial, tasks, processes, f"{regime} {given}")
+    table(results, pairs)
+    print(f"\n{time.perf_counter() - start:.0f} s on {processes} processes")
+
+
+if __name__ == "__main__":
+    main()

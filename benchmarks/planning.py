@@ -1,0 +1,227 @@
+"""``handeye.plan`` on simulated real arms: 10 planned poses against 30 random ones from the same
+workspace, the predicted 1-sigma of X against the one measured by Monte Carlo, and the planner's
+time.
+
+A rig: a simulated arm (``handeye.sim.simulate_arm``: UR5e, Panda, iiwa 14 in turn, realistic
+systematic errors: joint offsets 0.03 deg, links 0.5 mm, twists 0.01 deg, readings 0.01 deg;
+camera 0.05 deg / 0.5 mm; setups alternate) and its first 5 poses, the poses "recorded so far".
+Those are calibrated with ``auto`` and given to the planner (D-optimal, greedy, 2000 candidate
+views at 0.3-0.8 m and 10-40 deg from the target's normal, the default workspace box around the
+5 poses, and a feasibility filter: the arm's inverse kinematics on its nominal model). The
+random design draws 30 of the same feasible candidates.
+
+Monte Carlo: each design's joint angles are fixed (the inverse kinematics of its poses); each
+draw measures every pose again (fresh joint reading and camera noise; the rig's kinematic
+errors stay, as on one real arm) and calibrates the 5 + 10 (planned) or 5 + 30 (random) poses
+with ``auto``. The measured 1-sigma of X is the RMS error against the truth over the draws
+(rotation and translation, the norm over the three axes: sqrt of the trace), bias included;
+the predicted one is the planner's, from the information at the 5-pose estimate with its
+estimated noise levels.
+
+Run: ``PYTHONPATH=src python benchmarks/planning.py [--rigs N] [--draws K] [--processes P]
+[--smoke]``.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import handeye  # noqa: E402
+from accuracy import run_trials  # noqa: E402
+from handeye.errors import HandEyeError  # noqa: E402
+from handeye.geometry import rotvec_from_matrix, transform_inverse  # noqa: E402
+from handeye.planning import ViewConstraints, _candidates  # noqa: E402
+from handeye.sim import add_noise  # noqa: E402
+from handeye.sim.arms import ARMS, ArmErrors, inverse, sag, simulate_arm  # noqa: E402
+
+N0, N_PLANNED, N_RANDOM = 5, 10, 30
+CONSTRAINTS = ViewConstraints(distance_m=(0.3, 0.8), tilt_deg=(10.0, 40.0))
+CAMERA_DEG, CAMERA_MM = 0.05, 0.5
+ERRORS = {
+    "realistic": ArmErrors.realistic(),
+    "readings only": ArmErrors(reading_deg=0.01),
+}
+
+
+def measure(data, arm, q: np.ndarray, gen: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """The reported robot poses and measured camera poses at joints ``q`` (one draw)."""
+    kin = data.kinematic_error
+    G = sag(kin.apply(arm).forward(q), kin.compliance_rad_per_m)
+    readings = q + np.radians(data.errors.reading_deg) * gen.standard_normal(q.shape)
+    if data.setup == "eye-in-hand":
+        C = transform_inverse(data.X) @ transform_inverse(G) @ data.Y
+    else:
+        C = transform_inverse(data.Y) @ G @ data.X
+    return arm.forward(readings), add_noise(C, np.radians(CAMERA_DEG), CAMERA_MM / 1e3, gen)
+
+
+def x_error(cal, X: np.ndarray) -> np.ndarray:
+    """(6,) the error of X in the covariance's tangent convention (radians, metres)."""
+    return np.r_[rotvec_from_matrix(X[:3, :3] @ cal.X[:3, :3].T), X[:3, 3] - cal.X[:3, 3]]
+
+
+def monte_carlo(data, arm, q: np.ndarray, draws: int, seed: int) -> np.ndarray:
+    """(draws, 6) errors of X calibrated from the poses at joints ``q``."""
+    gen = np.random.default_rng(seed)
+    errors = []
+    for _ in range(draws):
+        G, C = measure(data, arm, q, gen)
+        try:
+            cal = handeye.calibrate(G, C, setup=data.setup)
+        except HandEyeError:
+            continue
+        errors.append(x_error(cal, data.X))
+    return np.array(errors)
+
+
+def trial(task: tuple) -> dict | None:
+    seed, draws, errors, criterion = task
+    arm = ARMS[list(ARMS)[seed % len(ARMS)]]
+    setup = "eye-in-hand" if seed % 2 == 0 else "eye-to-hand"
+    data = simulate_arm(
+        arm,
+        N0,
+        setup=setup,
+        errors=ERRORS[errors],
+        camera_rotation_deg=CAMERA_DEG,
+        camera_translation_mm=CAMERA_MM,
+        rng=seed,
+    )
+    try:
+        cal0 = handeye.calibrate(data.T_base_gripper, data.T_cam_target, setup=setup)
+    except HandEyeError:
+        return None
+    gen = np.random.default_rng(seed)
+
+    def feasible(G: np.ndarray) -> np.ndarray:
+        return inverse(arm, G, rng=gen)[1]
+
+    start, cpu = time.perf_counter(), time.process_time()
+    try:
+        p = handeye.plan(
+            calibration=cal0,
+            n_poses=N_PLANNED,
+            constraints=CONSTRAINTS,
+            feasible=feasible,
+            criterion=criterion,
+            rng=seed,
+        )
+    except HandEyeError:
+        return None
+    seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
+    start, cpu_no_ik = time.perf_counter(), time.process_time()
+    handeye.plan(calibration=cal0, n_poses=N_PLANNED, constraints=CONSTRAINTS, rng=seed)
+    seconds_no_ik, cpu_no_ik = time.perf_counter() - start, time.process_time() - cpu_no_ik
+    G_pool, _ = _candidates(2000, np.random.default_rng(seed + 1), CONSTRAINTS, cal0.X, cal0.Y,
+                            setup, cal0.T_base_gripper, feasible)  # fmt: skip
+    if len(G_pool) < N_RANDOM:
+        return None
+    G_random = G_pool[gen.choice(len(G_pool), N_RANDOM, replace=False)]
+    q_plan, ok_plan = inverse(arm, p.T_base_gripper, rng=gen)
+    q_rand, ok_rand = inverse(arm, G_random, rng=gen)
+    q_rand = q_rand[ok_rand]
+    q_plan = np.vstack([data.joints, q_plan[ok_plan]])
+    q_rand10 = np.vstack([data.joints, q_rand[:N_PLANNED]])
+    q_rand = np.vstack([data.joints, q_rand])
+    e_plan = monte_carlo(data, arm, q_plan, draws, 100_000 + seed)
+    e_rand = monte_carlo(data, arm, q_rand, draws, 200_000 + seed)
+    e_rand10 = monte_carlo(data, arm, q_rand10, draws, 300_000 + seed)
+    if min(len(e_plan), len(e_rand), len(e_rand10)) < 2:
+        return None
+
+    def rms(e: np.ndarray, part: slice) -> float:
+        return float(np.sqrt(np.mean(np.sum(e[:, part] ** 2, axis=1))))
+
+    return {
+        "arm": arm.name,
+        "setup": setup,
+        "seconds": seconds,
+        "seconds_no_ik": seconds_no_ik,
+        "cpu": cpu,
+        "cpu_no_ik": cpu_no_ik,
+        "planned_rot_deg": np.degrees(rms(e_plan, slice(0, 3))),
+        "planned_trans_mm": 1e3 * rms(e_plan, slice(3, 6)),
+        "random_rot_deg": np.degrees(rms(e_rand, slice(0, 3))),
+        "random_trans_mm": 1e3 * rms(e_rand, slice(3, 6)),
+        "random10_rot_deg": np.degrees(rms(e_rand10, slice(0, 3))),
+        "random10_trans_mm": 1e3 * rms(e_rand10, slice(3, 6)),
+        "predicted_rot_deg": float(np.linalg.norm(p.sigma_rotation_deg[-1])),
+        "predicted_trans_mm": float(np.linalg.norm(p.sigma_translation_mm[-1])),
+        "reached": int(ok_plan.sum()),
+    }
+
+
+def report(rows: list[dict], asked: int, draws: int) -> None:
+    def col(key: str) -> np.ndarray:
+        return np.array([r[key] for r in rows])
+
+    print(f"\n{len(rows)} of {asked} rigs ({draws} Monte Carlo draws per design), "
+          f"5 recorded poses + {N_PLANNED} planned or + {N_RANDOM} random.\n")  # fmt: skip
+    print("| 1-sigma of X (RMS error, MC) | median, 5 + 10 planned | median, 5 + 30 random | "
+          "planned / random 30, median over rigs | rigs where planned <= random 30 | "
+          "median, 5 + 10 random | planned / random 10, median |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|")
+    for part, unit in (("rot", "deg"), ("trans", "mm")):
+        a, b = col(f"planned_{part}_{unit}"), col(f"random_{part}_{unit}")
+        c = col(f"random10_{part}_{unit}")
+        print(f"| {'rotation' if part == 'rot' else 'translation'} ({unit}) | {np.median(a):.4f} "
+              f"| {np.median(b):.4f} | {np.median(a / b):.3f} | {np.mean(a <= b):.0%} | "
+              f"{np.median(c):.4f} | {np.median(a / c):.3f} |")  # fmt: skip
+    print(
+        "\n| predicted / measured 1-sigma of X (5 + 10 planned) | median over rigs | "
+        "pooled (RMS predicted / RMS measured) | rigs within 20% |"
+    )
+    print("|---|---|---|---|")
+    for part, unit in (("rot", "deg"), ("trans", "mm")):
+        p, m = col(f"predicted_{part}_{unit}"), col(f"planned_{part}_{unit}")
+        r = p / m
+        pooled = np.sqrt(np.mean(p**2)) / np.sqrt(np.mean(m**2))
+        print(
+            f"| {'rotation' if part == 'rot' else 'translation'} | {np.median(r):.3f} | "
+            f"{pooled:.3f} | {np.mean(np.abs(r - 1) <= 0.2):.0%} |"
+        )
+    s, s0, c, c0 = col("seconds"), col("seconds_no_ik"), col("cpu"), col("cpu_no_ik")
+    print(f"\nPlanner time for 10 poses (2000 candidates), CPU (wall on a shared machine): "
+          f"with the inverse-kinematics filter median {np.median(c):.3f} s, max {np.max(c):.3f} s "
+          f"(wall {np.median(s):.2f} / {np.max(s):.2f} s); without it median {np.median(c0):.3f} "
+          f"s, max {np.max(c0):.3f} s (wall {np.median(s0):.3f} / {np.max(s0):.3f} s). Planned "
+          f"poses the arm reached: {col('reached').sum()} of {N_PLANNED * len(rows)}.")  # fmt: skip
+    for arm in ARMS:
+        sel = [r for r in rows if r["arm"] == arm]
+        if sel:
+            ratio = np.median([r["planned_trans_mm"] / r["random_trans_mm"] for r in sel])
+            print(f"- {arm}: {len(sel)} rigs, planned/random translation sigma median {ratio:.3f}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--rigs", type=int, default=100)
+    parser.add_argument("--draws", type=int, default=10)
+    parser.add_argument("--processes", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--errors", choices=tuple(ERRORS), default="realistic")
+    parser.add_argument("--criterion", choices=("D", "DX", "worst"), default="D")
+    parser.add_argument("--smoke", action="store_true", help="2 rigs, 2 draws, one process")
+    args = parser.parse_args()
+    rigs, draws = (2, 2) if args.smoke else (args.rigs, args.draws)
+    processes = 1 if args.smoke else args.processes
+    start = time.perf_counter()
+    tasks = [(s, draws, args.errors, args.criterion) for s in range(rigs)]
+    rows = [r for r in run_trials(trial, tasks, processes, "planning") if r is not None]
+    print(f"\nArm errors: {args.errors} ({ERRORS[args.errors]}); criterion {args.criterion}.")
+    report(rows, rigs, draws)
+    print(f"\n{time.perf_counter() - start:.0f} s on {processes} processes")
+
+
+if __name__ == "__main__":
+    main()
