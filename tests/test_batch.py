@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 
 import pytest
 
@@ -51,6 +52,11 @@ def test_a_folder_batch_keeps_the_good_sessions_and_reports_the_bad(sessions, tm
     assert rows["b"]["previous"] == "a" and rows["b"]["moved"] == "False"
     assert rows["c"]["previous"] == "" and rows["a"]["previous"] == ""
     assert "<td>b</td>" in (out / "overview.html").read_text()
+    inside = sessions / "results"  # an output folder inside the sessions' is not a session
+    assert main(["batch", str(sessions), "-o", str(inside), "--workers", "1", "--quiet"]) == 1
+    assert main(["batch", str(sessions), "-o", str(inside), "--workers", "1", "--quiet"]) == 1
+    assert "3 of 4 sessions calibrated (3 done earlier)" in capsys.readouterr().out
+    shutil.rmtree(inside)
     meta = json.loads((out / "bad" / "batch.json").read_text())
     assert meta["status"] == "failed" and not (out / "bad" / "result.json").exists()
 

@@ -151,9 +151,10 @@ def _session(row: dict[str, Any], base: Path, where: str) -> Session:
     )
 
 
-def _from_folder(folder: Path) -> list[Session]:
+def _from_folder(folder: Path, exclude: Sequence[Path]) -> list[Session]:
     sessions = []
-    for sub in sorted(p for p in folder.iterdir() if p.is_dir()):
+    skip = {p.resolve() for p in exclude}
+    for sub in sorted(p for p in folder.iterdir() if p.is_dir() and p.resolve() not in skip):
         files = {}
         for kind in ("robot", "camera"):
             found = sorted(
@@ -214,9 +215,15 @@ def _from_manifest(path: Path) -> list[Session]:
     return sessions
 
 
-def read_sessions(path: str | os.PathLike[str], **defaults: Any) -> list[Session]:
+def read_sessions(
+    path: str | os.PathLike[str],
+    *,
+    exclude: Sequence[str | os.PathLike[str]] = (),
+    **defaults: Any,
+) -> list[Session]:
     """The sessions of a folder or a manifest (module docstring); ``defaults`` (e.g.
-    ``setup="eye-to-hand"``) for the options a session does not give.
+    ``setup="eye-to-hand"``) for the options a session does not give; ``exclude``: folders that
+    are not sessions (the output folder, when it is inside the folder of sessions).
 
     Raises
     ------
@@ -226,7 +233,7 @@ def read_sessions(path: str | os.PathLike[str], **defaults: Any) -> list[Session
     p = Path(path)
     if not p.exists():
         raise InputError(f"{os.fspath(path)}: no such file or folder")
-    sessions = _from_folder(p) if p.is_dir() else _from_manifest(p)
+    sessions = _from_folder(p, [Path(e) for e in exclude]) if p.is_dir() else _from_manifest(p)
     names: dict[str, int] = {}
     for i, s in enumerate(sessions):
         if s.name in names:

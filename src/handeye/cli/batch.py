@@ -66,8 +66,8 @@ def run(args: argparse.Namespace) -> int:
         k: v for k, v in (("setup", args.setup), ("method", args.method), ("units", args.units))
         if v is not None
     }  # fmt: skip
-    sessions = read_sessions(args.sessions, **defaults)
     out = Path(args.output)
+    sessions = read_sessions(args.sessions, exclude=[out], **defaults)
     if out.exists() and not out.is_dir():
         raise InputError(f"-o {args.output}: is a file; name a folder")
     total = len(sessions)
