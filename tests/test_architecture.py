@@ -22,6 +22,7 @@ LAYERS = {
     "frames": 1,
     "motions": 2,
     "poses": 2,
+    "keyframes": 2,
     "solvers": 3,
     "estimation": 4,
     "diagnostics": 5,
@@ -30,6 +31,7 @@ LAYERS = {
     "calibration": 6,
     "compare": 6,
     "planning": 6,
+    "streams": 6,
     "handeye": 7,  # the package's __init__: the public names of layers 0-6
     "io": 8,
     "vision": 9,
