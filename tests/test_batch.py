@@ -52,6 +52,13 @@ def test_a_folder_batch_keeps_the_good_sessions_and_reports_the_bad(sessions, tm
     assert rows["b"]["previous"] == "a" and rows["b"]["moved"] == "False"
     assert rows["c"]["previous"] == "" and rows["a"]["previous"] == ""
     assert "<td>b</td>" in (out / "overview.html").read_text()
+    try:
+        import pyarrow.parquet as pq
+    except ImportError:  # the parquet extra is optional: the csv above is the summary then
+        assert not (out / "summary.parquet").exists()
+    else:
+        table = pq.read_table(out / "summary.parquet").to_pylist()
+        assert [r["session"] for r in table] == list(rows) and table[1]["previous"] == "a"
     inside = sessions / "results"  # an output folder inside the sessions' is not a session
     assert main(["batch", str(sessions), "-o", str(inside), "--workers", "1", "--quiet"]) == 1
     assert main(["batch", str(sessions), "-o", str(inside), "--workers", "1", "--quiet"]) == 1
