@@ -29,12 +29,15 @@ LAYERS = {
     "records": 6,
     "result": 6,
     "calibration": 6,
+    "compare": 6,
+    "planning": 6,
     "streams": 6,
     "handeye": 7,  # the package's __init__: the public names of layers 0-6
     "io": 8,
     "vision": 9,
     "sim": 10,
     "report": 10,
+    "batch": 10,
     "cli": 11,
     "__main__": 12,
 }

@@ -33,6 +33,7 @@ from handeye.cli.detect import (
     read_robot,
 )
 from handeye.cli.streams import add_stream_arguments, run_streams
+from handeye.compare import covariance_dict
 from handeye.diagnostics.doctor import convention_error
 from handeye.errors import CalibrationFailedError, ConventionError, InputError
 from handeye.estimation.model import LOSSES
@@ -252,6 +253,7 @@ def run(args: argparse.Namespace) -> int:
     calibration = calibration.with_warnings(*notes)
     result = calibration.to_dict()
     result["inputs"] = inputs.description
+    result.update(covariance_dict(calibration))  # the 12x12 that handeye compare reads
     written = write_outputs(
         result, calibration, output=args.output, report=args.report, exports=exports
     )
