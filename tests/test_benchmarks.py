@@ -63,3 +63,8 @@ def test_image_adequacy_runs() -> None:
         "image_adequacy.py", "--projected", "--pools", "1", "--pool", "8", "--sizes", "8",
     )  # fmt: skip
     assert "| 8 | 4 |" in out and "projected corners" in out, out[-2000:]
+
+
+def test_uncertainty_benchmark_runs() -> None:
+    out = run_benchmark("uncertainty.py", "--smoke")
+    assert "| eye-to-hand | 10 |" in out and "| heteroscedastic | 10 |" in out, out[-2000:]

@@ -23,6 +23,7 @@ from handeye.records import (
     Refinement,
     ScaleEstimate,
     Screening,
+    TimeAlignment,
     Uncertainty,
     jsonable,
     standard_deviations,
@@ -119,6 +120,9 @@ class Calibration:
         (``auto``), else None.
     scale:
         The camera translation scale (``auto``), else None (1 by construction).
+    time_alignment:
+        How a robot stream and a camera stream were aligned in time (:mod:`handeye.streams`),
+        else None.
     """
 
     X: Array
@@ -141,6 +145,7 @@ class Calibration:
     refinement: Refinement | None = field(default=None, repr=False)
     uncertainty: Uncertainty | None = field(default=None, repr=False)
     scale: ScaleEstimate | None = field(default=None, repr=False)
+    time_alignment: TimeAlignment | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "warnings", tuple(self.warnings))
@@ -218,6 +223,7 @@ class Calibration:
             **self._model_dict(),
             "diagnostics": self.diagnostics,
             "warnings": list(self.warnings),
+            **(self.time_alignment.to_dict() if self.time_alignment is not None else {}),
         }
 
     def _model_dict(self) -> dict[str, Any]:
