@@ -464,12 +464,6 @@ class ImageCalibration:
                 f"ratio {a.ratio:.2f}, bound {a.bound:.2f}, "
                 + ("fits" if a.adequate else "does not fit")
             )
-        u = self.calibration.uncertainty
-        if u is not None:
-            extra.append(
-                f"  uncertainty: {u.kind} (jackknife over {u.n} {u.over} against the linearised "
-                f"covariance: {u.statistic:.2f}, bound {u.bound:.2f})"
-            )
         if self.model_choice is not None:
             extra.append(f"  corner model: {self.model_choice.chosen} ({self.model_choice.why})")
         extra.extend(f"  not used: {r.name} ({r.reason})" for r in self.images if not r.used)
