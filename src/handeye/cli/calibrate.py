@@ -16,6 +16,7 @@ from handeye.cli.common import (
     StageLines,
     add_input_arguments,
     add_quiet_argument,
+    calibrate_poses_for_cli,
     check_output_name,
     check_outputs,
     frames_from,
@@ -211,7 +212,6 @@ def add_image_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import handeye
 
     exports = parse_exports(args.export)
     check_output_name(args.output)
@@ -227,28 +227,10 @@ def run(args: argparse.Namespace) -> int:
     inputs = read_inputs(args)
     Poses.checked(inputs.T_base_gripper, inputs.T_cam_target, args.setup)  # before the doctor
     G, T, notes = _quaternion_order_fixed(args, inputs)
-    try:
-        calibration = handeye.calibrate(
-            G,
-            T,
-            setup=args.setup,
-            method=args.method,
-            pairing=args.pairing,
-            frames=frames,
-            noise=noise,
-            loss=args.loss,
-            strict=args.strict,
-            fix_conventions=args.fix_conventions,
-            seed=args.seed,
-            force=args.force,
-            scale=args.scale or "fixed",
-        )
-    except ConventionError as exc:  # the same findings, in the command line's words
-        raise convention_error(exc.findings, cli=True) from None
-    except CalibrationFailedError as exc:  # a failed fit is a failed calibration: exit 1
-        if args.debug:
-            raise
-        print(f"handeye: error: {failed_fit_message(exc.reasons, cli=True)}", file=sys.stderr)
+    calibration = calibrate_poses_for_cli(
+        args, G, T, frames=frames, noise=noise, scale=args.scale or "fixed"
+    )
+    if calibration is None:
         return 1
     calibration = calibration.with_warnings(*notes)
     result = calibration.to_dict()

@@ -333,6 +333,42 @@ def _identity(path: Path) -> tuple[object, ...]:
     return ("inode", info.st_dev, info.st_ino)
 
 
+def calibrate_poses_for_cli(
+    args: argparse.Namespace, G: Any, T: Any, *, frames: Frames, noise: Any, **extra: Any
+) -> Any:
+    """``handeye.calibrate`` with the command line's calibration options (and ``extra``): the
+    doctor's findings raised in the command line's words, a failed fit printed as an error and
+    None returned (exit 1; raised with ``--debug``)."""
+    import handeye
+    from handeye.calibration import failed_fit_message
+    from handeye.diagnostics.doctor import convention_error
+    from handeye.errors import CalibrationFailedError, ConventionError
+
+    try:
+        return handeye.calibrate(
+            G,
+            T,
+            setup=args.setup,
+            method=args.method,
+            pairing=args.pairing,
+            frames=frames,
+            noise=noise,
+            loss=args.loss,
+            strict=args.strict,
+            fix_conventions=args.fix_conventions,
+            seed=args.seed,
+            force=args.force,
+            **extra,
+        )
+    except ConventionError as exc:  # the same findings, in the command line's words
+        raise convention_error(exc.findings, cli=True) from None
+    except CalibrationFailedError as exc:  # a failed fit is a failed calibration: exit 1
+        if args.debug:
+            raise
+        print(f"handeye: error: {failed_fit_message(exc.reasons, cli=True)}", file=sys.stderr)
+        return None
+
+
 def write_outputs(
     result: dict[str, Any],
     calibration: Any,

@@ -175,11 +175,7 @@ def print_time_alignment(calibration: Any) -> None:
 
 def run_streams(args: argparse.Namespace, exports: Any, noise: Any, frames: Any) -> int:
     """Calibrate from two streams with ``--time-offset`` (files with stamps, or a bag)."""
-    import handeye
-    from handeye.calibration import failed_fit_message
-    from handeye.cli.common import write_outputs
-    from handeye.diagnostics.doctor import convention_error
-    from handeye.errors import CalibrationFailedError, ConventionError
+    from handeye.cli.common import calibrate_poses_for_cli, write_outputs
     from handeye.streams import StreamOptions
 
     if args.images or args.board:
@@ -193,31 +189,18 @@ def run_streams(args: argparse.Namespace, exports: Any, noise: Any, frames: Any)
         keyframes=args.keyframes,
         max_speed_deg_s=args.max_speed,
     )
-    try:
-        calibration = handeye.calibrate(
-            G,
-            C,
-            robot_stamps=robot_stamps,
-            camera_stamps=camera_stamps,
-            time_offset=args.time_offset,
-            stream=options,
-            setup=args.setup,
-            method=args.method,
-            pairing=args.pairing,
-            frames=frames,
-            noise=noise,
-            loss=args.loss,
-            strict=args.strict,
-            fix_conventions=args.fix_conventions,
-            seed=args.seed,
-            force=args.force,
-        )
-    except ConventionError as exc:
-        raise convention_error(exc.findings, cli=True) from None
-    except CalibrationFailedError as exc:
-        if args.debug:
-            raise
-        print(f"handeye: error: {failed_fit_message(exc.reasons, cli=True)}", file=sys.stderr)
+    calibration = calibrate_poses_for_cli(
+        args,
+        G,
+        C,
+        frames=frames,
+        noise=noise,
+        robot_stamps=robot_stamps,
+        camera_stamps=camera_stamps,
+        time_offset=args.time_offset,
+        stream=options,
+    )
+    if calibration is None:
         return 1
     calibration = calibration.with_warnings(*notes)
     result = calibration.to_dict()

@@ -512,11 +512,12 @@ def _csv_columns(names: list[str], source: str, line: int) -> tuple[list[int], _
 MAX_INTEGER_DIGITS = 50
 
 
-def _read_json(text: str, source: str) -> tuple[_Table, _Layout]:
+def strict_json(text: str, source: str, what: str) -> Any:
     """Strict JSON: a duplicate key or an integer of more than ``MAX_INTEGER_DIGITS`` digits is
-    an error, and so is nesting deeper than Python's parser goes."""
+    an error (InputError naming ``source`` and the line), and so is nesting deeper than Python's
+    parser goes (``what`` names the document: "a pose file", "a result")."""
     try:
-        document = json.loads(
+        return json.loads(
             text, object_pairs_hook=_unique_keys(source), parse_int=_bounded_int(source)
         )
     except json.JSONDecodeError as exc:
@@ -524,8 +525,12 @@ def _read_json(text: str, source: str) -> tuple[_Table, _Layout]:
             f"{source} line {exc.lineno}: not valid JSON: {exc.msg} (column {exc.colno})"
         ) from None
     except RecursionError:
-        raise InputError(f"{source}: not a pose file: nested too deeply") from None
-    return _table_from_document(document, source)
+        raise InputError(f"{source}: not {what}: nested too deeply") from None
+
+
+def _read_json(text: str, source: str) -> tuple[_Table, _Layout]:
+    """A pose file in strict JSON (:func:`strict_json`)."""
+    return _table_from_document(strict_json(text, source, "a pose file"), source)
 
 
 def _unique_keys(source: str) -> Callable[[list[tuple[str, Any]]], dict[str, Any]]:

@@ -4,19 +4,12 @@ batch``."""
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 from typing import Any
 
 from handeye.errors import InputError
-from handeye.io.formats import (
-    _bounded_int,
-    _read_text,
-    _strict_yaml_loader,
-    _unique_keys,
-    require_yaml,
-)
+from handeye.io.formats import _read_text, _strict_yaml_loader, require_yaml, strict_json
 
 __all__ = ["read_result"]
 
@@ -39,16 +32,7 @@ def read_result(path: str | os.PathLike[str]) -> dict[str, Any]:
         except yaml.YAMLError as exc:
             raise InputError(f"{source}: not valid YAML: {exc}") from None
     else:
-        try:
-            document = json.loads(
-                text, object_pairs_hook=_unique_keys(source), parse_int=_bounded_int(source)
-            )
-        except json.JSONDecodeError as exc:
-            raise InputError(
-                f"{source} line {exc.lineno}: not valid JSON: {exc.msg} (column {exc.colno})"
-            ) from None
-        except RecursionError:
-            raise InputError(f"{source}: not a result: nested too deeply") from None
+        document = strict_json(text, source, "a result")
     if not isinstance(document, dict):
         raise InputError(f"{source}: not a handeye result (a {type(document).__name__})")
     missing = [
