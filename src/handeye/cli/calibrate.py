@@ -176,7 +176,8 @@ def add_image_arguments(p: argparse.ArgumentParser) -> None:
         "--board",
         metavar="SPEC",
         help="chessboard:COLSxROWS:SQUARE_M (inner corners), chessboard:auto:SQUARE_M, "
-        "charuco:SQUARES_XxSQUARES_Y:SQUARE_M:MARKER_M:DICT or aprilgrid:COLSxROWS:TAG_M:RATIO",
+        "charuco:SQUARES_XxSQUARES_Y:SQUARE_M:MARKER_M:DICT, aprilgrid:COLSxROWS:TAG_M:RATIO "
+        "or marker:DICT:ID:SIDE_M (one marker; several joined by +)",
     )
     images.add_argument(
         "--intrinsics",

@@ -65,7 +65,8 @@ def add_parser(commands: Any) -> None:
         required=True,
         metavar="SPEC",
         help="chessboard:COLSxROWS:SQUARE_M (inner corners), chessboard:auto:SQUARE_M, "
-        "charuco:SQUARES_XxSQUARES_Y:SQUARE_M:MARKER_M:DICT or aprilgrid:COLSxROWS:TAG_M:RATIO",
+        "charuco:SQUARES_XxSQUARES_Y:SQUARE_M:MARKER_M:DICT, aprilgrid:COLSxROWS:TAG_M:RATIO "
+        "or marker:DICT:ID:SIDE_M (one marker; several joined by +)",
     )
     p.add_argument(
         "--intrinsics", metavar="FILE", help="camera intrinsics (default: from the same images)"
