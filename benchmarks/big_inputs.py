@@ -35,7 +35,7 @@ def _cli(*args: str) -> list[str]:
     return [sys.executable, "-m", "handeye", *args]
 
 
-def _run_measured(argv: list[str]) -> tuple[float, float, float]:
+def run_measured(argv: list[str]) -> tuple[float, float, float]:
     """Wall time (s), CPU time (user + system, s) and peak RSS (MB) of one child process;
     raises on a non-zero exit."""
     start = time.perf_counter()
@@ -73,7 +73,7 @@ def run(n: int, folder: Path, report: bool, seed: int) -> dict[str, float | int 
     )  # fmt: skip
     if report:
         argv += ["--report", str(folder / f"r{n}.html")]
-    wall, cpu, rss = _run_measured(argv)
+    wall, cpu, rss = run_measured(argv)
     rot, trans = _x_error(out, data / "truth.json")
     result = json.loads(out.read_text())
     return {

@@ -40,6 +40,9 @@ from typing import Any
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from big_inputs import run_measured
+
 CAMERA_RATES = (10.0, 30.0, 60.0)
 ROBOT_RATES = (100.0, 200.0, 1000.0)
 Z95 = 1.959963984540054
@@ -196,18 +199,6 @@ def _cli(*args: str) -> list[str]:
     return [sys.executable, "-m", "handeye", *args]
 
 
-def _run_measured(argv: list[str]) -> tuple[float, float, float]:
-    """Wall time (s), CPU time (s) and peak RSS (MB) of one child process."""
-    start = time.perf_counter()
-    child = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(child.pid, 0)
-    wall = time.perf_counter() - start
-    err = child.stderr.read().decode() if child.stderr else ""
-    if os.waitstatus_to_exitcode(status) != 0:
-        raise RuntimeError(f"{' '.join(argv)} failed: {err[-2000:]}")
-    return wall, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024.0
-
-
 def write_mcap(path: Path, robot: np.ndarray, G: np.ndarray, camera: np.ndarray,
                C: np.ndarray) -> Path:  # fmt: skip
     """tf ``base_link -> tool0`` and a PoseStamped ``/target_pose`` in a ROS 2 mcap bag."""
@@ -295,7 +286,7 @@ def end_to_end(
                 out = folder / f"{name.split()[1]}.json"
                 argv = _cli("calibrate", *source, "--setup", setup, "--time-offset", "auto",
                             "-o", str(out), "--report", str(out.with_suffix(".html")))  # fmt: skip
-                wall, cpu, rss = _run_measured(argv)
+                wall, cpu, rss = run_measured(argv)
                 result = json.loads(out.read_text())
                 rot, trans = _x_errors(np.array(result["X"]["matrix"]), np.array(truth["X"]))
                 print(

@@ -3,29 +3,28 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from handeye.calibration import failed_fit_message
 from handeye.cli.common import (
     EXPORTS,
     Inputs,
     StageLines,
     add_input_arguments,
     add_quiet_argument,
+    calibrate_for_cli,
     calibrate_poses_for_cli,
     check_output_name,
     check_outputs,
+    deliver,
     frames_from,
     noise_from,
     nonnegative_int,
     parse_exports,
     positive_int,
     read_inputs,
-    write_outputs,
 )
 from handeye.cli.detect import (
     add_image_limit_arguments,
@@ -36,7 +35,7 @@ from handeye.cli.detect import (
 from handeye.cli.streams import add_stream_arguments, run_streams
 from handeye.compare import covariance_dict
 from handeye.diagnostics.doctor import convention_error
-from handeye.errors import CalibrationFailedError, ConventionError, InputError
+from handeye.errors import InputError
 from handeye.estimation.model import LOSSES
 from handeye.motions import PAIRINGS, SETUPS
 from handeye.poses import Poses
@@ -237,18 +236,7 @@ def run(args: argparse.Namespace) -> int:
     result = calibration.to_dict()
     result["inputs"] = inputs.description
     result.update(covariance_dict(calibration))  # the 12x12 that handeye compare reads
-    written = write_outputs(
-        result, calibration, output=args.output, report=args.report, exports=exports
-    )
-    if args.json:
-        from handeye.io import to_json
-
-        sys.stdout.write(to_json(result))
-    else:
-        print(calibration)
-        for path in written:
-            print(f"  wrote {path}")
-    return 0
+    return deliver(args, result, calibration, exports)
 
 
 def _quaternion_order_fixed(
@@ -303,35 +291,33 @@ def run_images(args: argparse.Namespace, exports: Any, noise: Any, frames: Any) 
     detections, board = detect_with_progress(args, expected=len(G), robot_source=robot_source)
     stages = StageLines(args.quiet)
     try:
-        calibration = calibrate_from_images(
-            G,
-            detections,
-            board,
-            intrinsics=args.intrinsics,
-            setup=args.setup,
-            refine_intrinsics=args.refine_intrinsics,
-            robot_noise=args.robot_noise,
-            scale=args.scale or "auto",
-            loss=args.loss,
-            method=args.method,
-            force=args.force,
-            frames=frames,
-            noise=noise,
-            strict=args.strict,
-            fix_conventions=args.fix_conventions,
-            seed=args.seed,
-            pairing=args.pairing,
-            progress=stages,
+        calibration = calibrate_for_cli(
+            args,
+            lambda: calibrate_from_images(
+                G,
+                detections,
+                board,
+                intrinsics=args.intrinsics,
+                setup=args.setup,
+                refine_intrinsics=args.refine_intrinsics,
+                robot_noise=args.robot_noise,
+                scale=args.scale or "auto",
+                loss=args.loss,
+                method=args.method,
+                force=args.force,
+                frames=frames,
+                noise=noise,
+                strict=args.strict,
+                fix_conventions=args.fix_conventions,
+                seed=args.seed,
+                pairing=args.pairing,
+                progress=stages,
+            ),
         )
-    except ConventionError as exc:  # the same findings, in the command line's words
-        raise convention_error(exc.findings, cli=True) from None
-    except CalibrationFailedError as exc:  # a failed fit is a failed calibration: exit 1
-        if args.debug:
-            raise
-        print(f"handeye: error: {failed_fit_message(exc.reasons, cli=True)}", file=sys.stderr)
-        return 1
     finally:
         stages.close()
+    if calibration is None:
+        return 1
     result = calibration.to_dict()
     result["inputs"] = {
         "robot": robot_source,
@@ -345,15 +331,4 @@ def run_images(args: argparse.Namespace, exports: Any, noise: Any, frames: Any) 
         from handeye.vision.overlays import report_images
 
         images = report_images(calibration)
-    written = write_outputs(
-        result, calibration, output=args.output, report=args.report, exports=exports, images=images
-    )
-    if args.json:
-        from handeye.io import to_json
-
-        sys.stdout.write(to_json(result))
-    else:
-        print(calibration)
-        for path in written:
-            print(f"  wrote {path}")
-    return 0
+    return deliver(args, result, calibration, exports, images=images)

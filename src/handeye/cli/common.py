@@ -7,7 +7,7 @@ import argparse
 import os
 import sys
 import time
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
@@ -40,6 +40,7 @@ __all__ = [
 
 Array = NDArray[np.float64]
 T = TypeVar("T")
+R = TypeVar("R")
 
 #: Export kinds for ``--export KIND=FILE``.
 EXPORTS = ("yaml", "ros2-command", "ros2-launch", "urdf", "easy-handeye")
@@ -333,19 +334,35 @@ def _identity(path: Path) -> tuple[object, ...]:
     return ("inode", info.st_dev, info.st_ino)
 
 
-def calibrate_poses_for_cli(
-    args: argparse.Namespace, G: Any, T: Any, *, frames: Frames, noise: Any, **extra: Any
-) -> Any:
-    """``handeye.calibrate`` with the command line's calibration options (and ``extra``): the
-    doctor's findings raised in the command line's words, a failed fit printed as an error and
-    None returned (exit 1; raised with ``--debug``)."""
-    import handeye
+def calibrate_for_cli(args: argparse.Namespace, call: Callable[[], R]) -> R | None:
+    """``call()`` (a calibration) with its errors in the command line's words: the doctor's
+    findings raised as the CLI's ConventionError, a failed fit printed as an error and None
+    returned (exit 1; raised with ``--debug``)."""
     from handeye.calibration import failed_fit_message
     from handeye.diagnostics.doctor import convention_error
     from handeye.errors import CalibrationFailedError, ConventionError
 
     try:
-        return handeye.calibrate(
+        return call()
+    except ConventionError as exc:  # the same findings, in the command line's words
+        raise convention_error(exc.findings, cli=True) from None
+    except CalibrationFailedError as exc:  # a failed fit is a failed calibration: exit 1
+        if args.debug:
+            raise
+        print(f"handeye: error: {failed_fit_message(exc.reasons, cli=True)}", file=sys.stderr)
+        return None
+
+
+def calibrate_poses_for_cli(
+    args: argparse.Namespace, G: Any, T: Any, *, frames: Frames, noise: Any, **extra: Any
+) -> Any:
+    """``handeye.calibrate`` with the command line's calibration options (and ``extra``), through
+    :func:`calibrate_for_cli`."""
+    import handeye
+
+    return calibrate_for_cli(
+        args,
+        lambda: handeye.calibrate(
             G,
             T,
             setup=args.setup,
@@ -359,14 +376,8 @@ def calibrate_poses_for_cli(
             seed=args.seed,
             force=args.force,
             **extra,
-        )
-    except ConventionError as exc:  # the same findings, in the command line's words
-        raise convention_error(exc.findings, cli=True) from None
-    except CalibrationFailedError as exc:  # a failed fit is a failed calibration: exit 1
-        if args.debug:
-            raise
-        print(f"handeye: error: {failed_fit_message(exc.reasons, cli=True)}", file=sys.stderr)
-        return None
+        ),
+    )
 
 
 def write_outputs(
@@ -396,6 +407,33 @@ def write_outputs(
         Path(name).parent.mkdir(parents=True, exist_ok=True)
     io.write_files(files)
     return [name for name, _, _ in files]
+
+
+def deliver(
+    args: argparse.Namespace,
+    result: dict[str, Any],
+    calibration: Any,
+    exports: list[tuple[str, str | None, Path]],
+    *,
+    images: list[dict[str, Any]] | None = None,
+    more: Callable[[Any], None] | None = None,
+) -> int:
+    """Write the outputs (:func:`write_outputs`), then print the result as JSON (``--json``) or
+    the calibration's summary (and ``more`` of it) with the files written; exit code 0."""
+    written = write_outputs(
+        result, calibration, output=args.output, report=args.report, exports=exports, images=images
+    )
+    if args.json:
+        from handeye.io import to_json
+
+        sys.stdout.write(to_json(result))
+    else:
+        print(calibration)
+        if more is not None:
+            more(calibration)
+        for path in written:
+            print(f"  wrote {path}")
+    return 0
 
 
 def _export_text(kind: str, which: str | None, result: dict[str, Any]) -> str:

@@ -83,16 +83,8 @@ def run(args: argparse.Namespace) -> int:
         rng=args.seed,
         outlier_fraction=args.outliers,
     )
+    robot, camera = write_pose_files(args, data.T_base_gripper, data.T_cam_target)
     folder = Path(args.output)
-    folder.mkdir(parents=True, exist_ok=True)
-    ext = DEFAULT_SUFFIX[args.format]
-    stamps = np.arange(args.poses, dtype=np.float64) + 1700000000.0
-    use_stamps = args.stamps or args.format == "tum"
-    robot, camera = folder / f"robot{ext}", folder / f"camera{ext}"
-    for path, poses in ((robot, data.T_base_gripper), (camera, data.T_cam_target)):
-        io.write_poses(
-            path, poses, stamps=stamps if use_stamps else None, format=args.format, units=args.units
-        )
     truth = {
         "setup": data.setup,
         "X": data.X.tolist(),

@@ -4,7 +4,6 @@ files or a bag), aligned in time (:mod:`handeye.streams`), then calibrated on ke
 from __future__ import annotations
 
 import argparse
-import sys
 from typing import Any
 
 from handeye.errors import InputError
@@ -175,7 +174,7 @@ def print_time_alignment(calibration: Any) -> None:
 
 def run_streams(args: argparse.Namespace, exports: Any, noise: Any, frames: Any) -> int:
     """Calibrate from two streams with ``--time-offset`` (files with stamps, or a bag)."""
-    from handeye.cli.common import calibrate_poses_for_cli, write_outputs
+    from handeye.cli.common import calibrate_poses_for_cli, deliver
     from handeye.streams import StreamOptions
 
     if args.images or args.board:
@@ -208,19 +207,7 @@ def run_streams(args: argparse.Namespace, exports: Any, noise: Any, frames: Any)
         "robot_samples": len(robot_stamps),
         "camera_samples": len(camera_stamps),
     }
-    written = write_outputs(
-        result, calibration, output=args.output, report=args.report, exports=exports
-    )
-    if args.json:
-        from handeye.io import to_json
-
-        sys.stdout.write(to_json(result))
-    else:
-        print(calibration)
-        print_time_alignment(calibration)
-        for path in written:
-            print(f"  wrote {path}")
-    return 0
+    return deliver(args, result, calibration, exports, more=print_time_alignment)
 
 
 # -- handeye simulate --stream ---------------------------------------------------------------

@@ -730,28 +730,17 @@ def render_arm_images(
     :class:`~handeye.sim.images.ImageNoise`, of that module). Draw ``data`` with
     ``visible=board_visible(board, intrinsics)`` so that every view shows the whole board."""
     from handeye import io
-    from handeye.sim.images import CAMERA, board_frame, render_camera_view
-    from handeye.vision.boards import parse_board, require_opencv
+    from handeye.sim.images import CAMERA, ImageNoise, board_frame, write_views
+    from handeye.vision.boards import parse_board
 
-    cv2 = require_opencv()
     spec = parse_board(board)
     camera = CAMERA if intrinsics is None else intrinsics
     gen = _rng(rng)
-    S = board_frame(spec)
-    T = data.true_T_cam_target @ S
     root = Path(folder)
     root.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for k, T_k in enumerate(T):  # one image at a time: each is a rendering
-        image = render_camera_view(
-            spec, camera, T_k, noise=image_noise, rng=gen, supersample=supersample
-        )
-        path = root / f"image_{k:03d}.png"
-        ok, png = cv2.imencode(".png", image)
-        if not ok:
-            raise InputError(f"{path}: could not encode the image")
-        path.write_bytes(png.tobytes())
-        paths.append(path)
+    S = board_frame(spec)
+    T = data.true_T_cam_target @ S
+    paths = write_views(root, spec, camera, T, image_noise or ImageNoise(), gen, supersample)
     robot_path = root / "robot.csv"
     io.write_poses(robot_path, data.T_base_gripper, format="csv")
     X, Y = (data.X, data.Y @ S) if data.setup == "eye-in-hand" else (data.X @ S, data.Y)

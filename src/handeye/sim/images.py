@@ -373,7 +373,7 @@ def render_image_set(
     T = T_cam_board[keep]
     root = Path(folder)
     root.mkdir(parents=True, exist_ok=True)
-    paths = _write_images(root, board, intrinsics, T, image_noise, gen, supersample)
+    paths = write_views(root, board, intrinsics, T, image_noise, gen, supersample)
     robot_path = root / f"robot{io.DEFAULT_SUFFIX[pose_format]}"
     G = data.T_base_gripper[keep]
     stamps = np.arange(n, dtype=np.float64) if pose_format == "tum" else None
@@ -408,7 +408,7 @@ def render_image_set(
     )
 
 
-def _write_images(
+def write_views(
     root: Path,
     board: Board,
     intrinsics: Intrinsics,

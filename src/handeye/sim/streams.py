@@ -25,9 +25,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from handeye.errors import InputError
-from handeye.geometry import matrix_from_rotvec, random_rotation, transform_from, transform_inverse
+from handeye.geometry import matrix_from_rotvec, transform_from, transform_inverse
 from handeye.geometry.se3 import RandomLike, _rng
-from handeye.sim.trajectories import Noise, _look_at, add_noise
+from handeye.sim.trajectories import Noise, _look_at, add_noise, draw_rig
 
 __all__ = ["SimulatedStreams", "simulate_streams"]
 
@@ -159,13 +159,7 @@ def simulate_streams(
     _check(duration, robot_rate, camera_rate, drop)
     gen = _rng(rng)
     noise = Noise.typical() if noise is None else noise
-    offset = gen.standard_normal(3)
-    offset *= gen.uniform(0.05, 0.15) / np.linalg.norm(offset)
-    X = transform_from(random_rotation(gen), offset)
-    fixed = transform_from(
-        matrix_from_rotvec(np.array([0.0, 0.0, gen.uniform(-np.pi, np.pi)])),
-        [gen.uniform(0.4, 0.8), gen.uniform(-0.3, 0.3), gen.uniform(0.0, 0.3)],
-    )
+    X, fixed = draw_rig(gen)
     motion = _Motion(
         phases=gen.uniform(0, 2 * np.pi, 7),
         rates=gen.uniform(0.04, 0.12, 6),

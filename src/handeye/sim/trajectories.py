@@ -125,6 +125,19 @@ def _stations(n: int, rng: np.random.Generator, spread_deg: float) -> Array:
     return transform_from(R @ tilt @ roll, eye)
 
 
+def draw_rig(gen: np.random.Generator) -> tuple[Array, Array]:
+    """A hand-eye transform X (a 5-15 cm offset, any orientation) and the fixed object about
+    0.7 m from the base, facing up (in that order from ``gen``)."""
+    offset = gen.standard_normal(3)
+    offset *= gen.uniform(0.05, 0.15) / np.linalg.norm(offset)
+    X = transform_from(random_rotation(gen), offset)
+    fixed = transform_from(
+        matrix_from_rotvec(np.array([0.0, 0.0, gen.uniform(-np.pi, np.pi)])),
+        [gen.uniform(0.4, 0.8), gen.uniform(-0.3, 0.3), gen.uniform(0.0, 0.3)],
+    )
+    return X, fixed
+
+
 def simulate(
     n: int = 20,
     *,
@@ -163,15 +176,7 @@ def simulate(
         raise InputError(f"simulate needs at least 2 poses; got {n}")
     gen = _rng(rng)
     noise = Noise.typical() if noise is None else noise
-    # X: a 5-15 cm offset with an arbitrary orientation
-    offset = gen.standard_normal(3)
-    offset *= gen.uniform(0.05, 0.15) / np.linalg.norm(offset)
-    X = transform_from(random_rotation(gen), offset)
-    # the fixed object about 0.7 m from the base, facing up
-    fixed = transform_from(
-        matrix_from_rotvec(np.array([0.0, 0.0, gen.uniform(-np.pi, np.pi)])),
-        [gen.uniform(0.4, 0.8), gen.uniform(-0.3, 0.3), gen.uniform(0.0, 0.3)],
-    )
+    X, fixed = draw_rig(gen)
     viewer = _stations(n, gen, spread_deg)  # T_target_cam: the camera on a cap above the target
     C = transform_inverse(viewer)  # T_cam_target
     if setup == "eye-in-hand":  # Y = T_base_target; the camera moves with the gripper
