@@ -198,7 +198,7 @@ def print_uncertainty(ours: Any, G: np.ndarray, dets: list[Any], board: Any) -> 
         rest = [d for d, m in zip(dets, keep, strict=True) if m]
         pipeline.append(tangent(calibrate_from_images(G[keep], rest, board).X, ours.X))
     spreads = {
-        "one-step jackknife (what ours reports when the model does not fit)": one_step.steps[:, :6],
+        "one-step jackknife of the chosen model alone": one_step.steps[:, :6],
         "exact jackknife: the chosen model refitted on 27 images": refits.steps[:, :6],
         "exact jackknife: the whole pipeline on 27 images": np.array(pipeline),
     }

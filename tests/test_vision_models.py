@@ -115,6 +115,23 @@ def test_the_floored_jackknife_never_narrows() -> None:
     assert image_adequacy_bound(8) > image_adequacy_bound(28) > 1.0
 
 
+def test_the_floor_holds_across_units() -> None:
+    """Parameters of other units (metres with variances near 1e-8 m^2 beside pixels of 1e2 px^2,
+    as X's translation beside the intrinsics): no direction passes for null, so the floored
+    covariance is at least the jackknife and the linearised one on every axis."""
+    rng = np.random.default_rng(1)
+    units = np.array([1e-4] * 6 + [10.0] * 4)
+    A = rng.normal(size=(10, 10))
+    C_L = (A @ A.T + np.eye(10)) * np.outer(units, units)
+    B = rng.normal(size=(10, 10))
+    C_J = (B @ B.T) * np.outer(units, units) * 50.0
+    C = floored_jackknife(C_L, C_J)
+    assert np.all(np.diag(C) >= np.diag(C_J) * (1 - 1e-9))
+    assert np.all(np.diag(C) >= np.diag(C_L) * (1 - 1e-9))
+    w = np.linalg.eigvalsh((C - C_J) / np.outer(units, units))
+    assert w.min() > -1e-9
+
+
 def test_a_fit_far_beyond_the_pnp_error_is_not_returned_silently() -> None:
     """Robot poses of another trajectory (each image paired with the wrong pose): the corners
     through the chain are tens of times their PnP error; CalibrationFailedError, or with

@@ -313,9 +313,10 @@ def test_kuka_model_choice_adequacy_and_uncertainty(kuka_calibration) -> None:
     assert any("does not fit" in w for w in cal.warnings)
     sd, lin = np.sqrt(np.diag(cal.covariance_X)), np.sqrt(np.diag(u.linearised_X))
     assert np.all(sd > 2.5 * lin)  # the linearised sigma is 3-18 times too small here
-    assert np.degrees(sd[:3]).max() < 0.5 and 1e3 * sd[3:].max() < 2.0
+    assert np.degrees(sd[:3]).max() < 0.5 and 1e3 * sd[3:].max() < 30.0
     held = leave_one_image_out(cal.fit)
     spread = np.std(held.steps[:, :6], axis=0)
+    assert 1e3 * spread[3:].max() < 2.0  # the chosen model alone: below 2 mm
     problem, solution = cal.fit.problem, cal.fit.solution
     for v in (0, 13, 27):
         step, squared = _refit_without(problem, solution, v)
@@ -488,3 +489,24 @@ def test_iter_detections_in_chunks_equals_detect_board(rendered_set) -> None:
     assert [d.name for d in chunked] == [d.name for d in whole]
     for a, b in zip(chunked, whole, strict=True):
         np.testing.assert_array_equal(a.image_points, b.image_points)
+
+
+def test_kuka_sigma_holds_the_model_choice(kuka_calibration, kuka_robot, kuka_detections) -> None:
+    """Without image 3 (index 2) the rule chooses the board scale estimated, which moves X by
+    about 16 mm: the reported 1-sigma is the jackknife with the choice made again without each
+    image, so it holds that move (20 mm in x where the chosen model alone scatters 0.6 mm), and
+    the move it predicts is the whole pipeline's without the image (benchmarks/real_data.py
+    compares the sigma with the 28 runs of the whole pipeline)."""
+    cal = kuka_calibration
+    choice, u = cal.model_choice, cal.calibration.uncertainty
+    assert choice is not None and u is not None
+    assert choice.rechosen.get(2) == "robot fixed, intrinsics refined, scale estimated"
+    assert u.note is not None and "chosen again without each" in u.note
+    keep = np.arange(len(kuka_detections)) != 2
+    rest = [d for d, k in zip(kuka_detections, keep, strict=True) if k]
+    without = calibrate_from_images(kuka_robot[keep], rest, KUKA_SPEC)
+    assert without.model_choice is not None and without.model_choice.chosen == choice.rechosen[2]
+    moved = without.X[:3, 3] - cal.X[:3, 3]
+    assert np.linalg.norm(moved) > 0.01
+    sd = np.sqrt(np.diag(cal.covariance_X))[3:]
+    assert np.all(sd > 0.25 * np.abs(moved)) and sd[0] > 0.01

@@ -24,6 +24,9 @@ measure of the pixel noise; and (:func:`image_uncertainty`) the jackknife over i
 linearised covariance (:func:`~handeye.estimation.uncertainty.adequacy_statistic`). The result
 carries the linearised covariance while the latter is within :func:`image_adequacy_bound`, else
 the jackknife over images floored at the linearised covariance (:func:`floored_jackknife`).
+The jackknife holds the choice too: an image without which the rule chooses another candidate
+(the rule on the other images' held-out errors) moves X and Y to that candidate's fit, so a
+choice that one image tips shows in the reported 1-sigma (:func:`choose_model`).
 """
 
 from __future__ import annotations
@@ -45,6 +48,7 @@ from handeye.estimation.reprojection import (
     refine_reprojection,
 )
 from handeye.estimation.uncertainty import adequacy_statistic
+from handeye.geometry.se3 import rotvec_from_matrix
 from handeye.records import Uncertainty
 from handeye.vision.result import CornerAdequacy, ModelChoice
 
@@ -205,8 +209,64 @@ def choose_model(
     if step > 1:
         method += f", on every {step}th corner of each image ({len(sub[1])} of {len(corners)})"
     fit = _fit(chosen, robot_noise, data, fits[chosen], 50)  # on every corner, to the end
-    record = _record(list(fits), held, chosen, why, method)
-    return fit, leave_one_image_out(fit), chosen, record
+    full = leave_one_image_out(fit)
+    rechosen = _rechosen(first, robots, held, chosen)
+    record = _record(list(fits), held, chosen, why, method, rechosen)
+    return fit, _with_choice(full, fits, held, chosen, rechosen), chosen, record
+
+
+def _rechosen(
+    first: list[Candidate],
+    robots: list[str],
+    held: dict[Candidate, HeldOutImages],
+    chosen: Candidate,
+) -> dict[int, Candidate]:
+    """The images without which the same rule chooses another candidate, and that candidate:
+    the rule of :func:`choose_model` on the held-out errors of the other images (each image's
+    held-out error is that of the fit without it, so the choice without image v is the rule on
+    the sums without ``e_v``); a second-stage candidate that the full choice did not fit is not
+    tried (the first stage's choice stands)."""
+    out: dict[int, Candidate] = {}
+    for v in range(len(held[chosen].squared_px)):
+        keep = np.arange(len(held[chosen].squared_px)) != v
+        c, _ = _one_standard_error(first, held, keep=keep)
+        for robot in robots[1:]:
+            other = Candidate(robot, c.refine_intrinsics, c.scale)
+            if other in held:
+                c, _ = _one_standard_error([c, other], held, keep=keep)
+        if c != chosen:
+            out[v] = c
+    return out
+
+
+def _with_choice(
+    full: HeldOutImages,
+    fits: dict[Candidate, ReprojectionFit],
+    held: dict[Candidate, HeldOutImages],
+    chosen: Candidate,
+    rechosen: dict[int, Candidate],
+) -> HeldOutImages:
+    r"""The held-out changes of X and Y with the choice made again without each image: for an
+    image without which another candidate ``c`` is chosen, the change is that candidate's X, Y
+    against the chosen one's (both fitted in the choice) plus its own step without the image,
+    ``d_v = (X_c \ominus X_chosen, Y_c \ominus Y_chosen) + d_{c,v}`` (the tangent convention of
+    the steps); the other images keep the chosen fit's steps. The jackknife of these changes
+    holds the spread of the whole procedure, the choice included, which the jackknife of one
+    model does not."""
+    if not rechosen:
+        return full
+    steps = full.steps.copy()
+    base = fits[chosen]
+    for v, c in rechosen.items():
+        other = fits[c]
+        between = np.concatenate([_tangent(other.X, base.X), _tangent(other.Y, base.Y)])
+        steps[v, :12] = between + held[c].steps[v, :12]
+    return HeldOutImages(steps, full.squared_px, full.counts)
+
+
+def _tangent(A: Array, B: Array) -> Array:
+    """``A - B`` in the tangent convention of the steps, ``(log(R_A R_B^T), t_A - t_B)``."""
+    return np.concatenate([rotvec_from_matrix(A[:3, :3] @ B[:3, :3].T), A[:3, 3] - B[:3, 3]])
 
 
 def _every(corners: Corners, step: int) -> Corners:
@@ -220,10 +280,15 @@ def _every(corners: Corners, step: int) -> Corners:
 
 
 def _one_standard_error(
-    cands: list[Candidate], held: dict[Candidate, HeldOutImages], why: str = ""
+    cands: list[Candidate],
+    held: dict[Candidate, HeldOutImages],
+    why: str = "",
+    *,
+    keep: NDArray[np.bool_] | None = None,
 ) -> tuple[Candidate, str]:
     """The first (simplest) candidate unless one with more freedom predicts the held-out images
-    better by more than the standard error of the difference (in order of freedom), and why."""
+    better by more than the standard error of the difference (in order of freedom), and why;
+    on the images ``keep`` (all by default)."""
     chosen = cands[0]
     why = why or (
         "the simplest candidate: no candidate with more freedom predicts the held-out images "
@@ -231,6 +296,8 @@ def _one_standard_error(
     )
     for c in cands[1:]:
         d = held[c].squared_px - held[chosen].squared_px
+        if keep is not None:
+            d = d[keep]
         se = math.sqrt(len(d) * float(np.var(d, ddof=1)))
         if float(np.sum(d)) < -se:
             why = (
@@ -248,9 +315,11 @@ def _record(
     chosen: Candidate,
     why: str,
     method: str,
+    rechosen: dict[int, Candidate],
 ) -> ModelChoice:
     """The record of the choice: held-out RMS, difference from the chosen and its standard
-    error (pixels of RMS: the sum-of-squares figures divided by ``2 m RMS``)."""
+    error (pixels of RMS: the sum-of-squares figures divided by ``2 m RMS``), and the images
+    without which another candidate is chosen."""
     ref = held[chosen]
     m = int(np.sum(ref.counts))
     diff, se = {}, {}
@@ -265,6 +334,7 @@ def _record(
         chosen=chosen.label,
         why=why,
         method=method,
+        rechosen={v: c.label for v, c in rechosen.items()},
     )
 
 
@@ -330,11 +400,13 @@ def image_adequacy_bound(k: int) -> float:
 
 
 def image_uncertainty(
-    fit: ReprojectionFit, held: HeldOutImages, adequacy: CornerAdequacy
+    fit: ReprojectionFit, held: HeldOutImages, adequacy: CornerAdequacy, rechosen: int = 0
 ) -> tuple[Uncertainty, Array]:
     """The uncertainty record over the images (the jackknife of the one-step leave-one-image-out
     changes against the linearised covariance) and the covariance of the global parameters the
-    result reports: the linearised one while the model is adequate, else the jackknife."""
+    result reports: the linearised one while the model is adequate, else the jackknife. With
+    ``rechosen`` images whose absence changes the corner model, ``held`` carries the changes
+    with the choice made again (:func:`choose_model`), and the note says so."""
     k = len(held.steps)
     C_J = jackknife_covariance(held.steps)
     assert fit.solution is not None
@@ -348,6 +420,11 @@ def image_uncertainty(
             f"(bound {bound:.2f} at {k} images): the reported 1-sigma is the jackknife over the "
             "images"
         )
+        if rechosen:
+            note += (
+                f", with the corner model chosen again without each (another model without "
+                f"{rechosen} of them)"
+            )
     elif not adequacy.adequate:
         note = (
             f"the corners through the chain are {adequacy.ratio:.1f} times the predicted "
@@ -375,11 +452,16 @@ def floored_jackknife(C_L: Array, C_J: Array) -> Array:
     ``C = L max(I, L^-1 C_J L^-T) L^T`` (``C_L = L L^T``). The jackknife of few images is
     noisy and, in some directions, below what the pixel noise alone allows; floored, it widens
     the intervals where the images scatter more than the model predicts and nowhere narrows
-    them."""
-    w, V = np.linalg.eigh((C_L + C_L.T) / 2)
+    them. Both are first scaled by ``C_L``'s standard deviations, so that parameters of other
+    units (radians, metres, pixels) do not pass for a null direction of ``C_L``."""
+    d = np.sqrt(np.clip(np.diag(C_L), 0.0, None))
+    d = np.where(d > 0, d, 1.0)
+    s_L = (C_L + C_L.T) / 2 / np.outer(d, d)
+    s_J = (C_J + C_J.T) / 2 / np.outer(d, d)
+    w, V = np.linalg.eigh(s_L)
     keep = w > NULL_RTOL * max(float(w[-1]), 1e-300)
-    L = V[:, keep] * np.sqrt(w[keep])  # C_L = L L^T on its support
+    L = V[:, keep] * np.sqrt(w[keep])  # s_L = L L^T on its support
     Linv = (V[:, keep] / np.sqrt(w[keep])).T
-    m, U = np.linalg.eigh(Linv @ ((C_J + C_J.T) / 2) @ Linv.T)
+    m, U = np.linalg.eigh(Linv @ s_J @ Linv.T)
     B = L @ U
-    return np.asarray((B * np.maximum(m, 1.0)) @ B.T, dtype=np.float64)
+    return np.asarray((B * np.maximum(m, 1.0)) @ B.T * np.outer(d, d), dtype=np.float64)

@@ -662,7 +662,8 @@ def _refine(
             ]
         )
     adequacy = corner_adequacy(fit, T, corners, final.K, final.dist)
-    uncertainty, covariance = image_uncertainty(fit, held, adequacy)
+    rechosen = len(choice.rechosen) if choice is not None else 0
+    uncertainty, covariance = image_uncertainty(fit, held, adequacy, rechosen)
     covariance_X, covariance_Y = _covariances(covariance, start)
     warnings = _model_warnings(fit, adequacy, uncertainty, force)
     if fit.scale != 1.0:

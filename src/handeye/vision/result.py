@@ -238,15 +238,18 @@ class ModelChoice:
     chosen: str
     why: str
     method: str
+    rechosen: Mapping[int, str] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
-        """The keys added to ``diagnostics.refinement.model_selection``."""
+        """The keys added to ``diagnostics.refinement.model_selection``; ``rechosen``: the
+        images (indices among the used ones) without which the rule chooses another model."""
         return {
             "chosen": self.chosen,
             "why": self.why,
             "method": self.method,
             "difference_px": dict(self.difference_px),
             "standard_error_px": dict(self.standard_error_px),
+            "rechosen": [{"image": v, "chosen": c} for v, c in sorted(self.rechosen.items())],
         }
 
 
