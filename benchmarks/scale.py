@@ -29,6 +29,7 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import handeye  # noqa: E402
 from accuracy import errors, generator, run_trials  # noqa: E402
+from handeye.estimation.likelihood import cramer_rao_bound  # noqa: E402
 from handeye.poses import Poses  # noqa: E402
 from handeye.sim import Noise, simulate  # noqa: E402
 from handeye.solvers.rotation import nearest_rotation  # noqa: E402
@@ -67,6 +68,16 @@ def trial(task: tuple[str, str, float, int]) -> dict[str, float]:
     T[:, :3, 3] /= factor
     C = Poses.checked(d.T_base_gripper, T, setup).C
     out: dict[str, float] = {}
+    crb = cramer_rao_bound(
+        d.true_T_base_gripper,
+        d.true_T_cam_target,
+        d.X,
+        d.Y,
+        setup=setup,
+        noise=d.noise.model(),
+        scale=1.0,
+    )  # the bound with the scale estimated (at 1: it does not depend on the scale's value)
+    out["bound_mm2"] = 1e6 * float(np.trace(crb[3:6, 3:6]))
     Xa, lam = andreff_with_scale(d.T_base_gripper, C)
     out["andreff_rot"], out["andreff_mm"] = errors(Xa, d.X)
     out["andreff_scale"] = abs(lam / factor - 1)
@@ -101,18 +112,25 @@ def table(setup: str, regime: str, sets: int, processes: int) -> None:
     print(
         "| true scale | Andreff+scale rot (deg) | ours rot (deg) | Andreff+scale trans (mm) "
         "| ours trans (mm) | ratio trans | Andreff scale err | ours scale err "
-        "| ours within 2 sigma |"
+        "| ours within 2 sigma | RMS trans: bound, Andreff, ours (mm) | bound / Andreff "
+        "| ours / bound |"
     )
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for f in FACTORS:
         rows = [r for (_, _, g, _), r in zip(tasks, results, strict=True) if g == f]
         med = {k: float(np.median([r[k] for r in rows])) for k in rows[0] if k != "auto_held"}
         within = np.mean([r["ours_z"] <= 2.0 for r in rows])
+        rms = {
+            k: float(np.sqrt(np.mean([r[k] ** 2 for r in rows]))) for k in ("andreff_mm", "ours_mm")
+        }
+        bound = float(np.sqrt(np.mean([r["bound_mm2"] for r in rows])))
         print(
             f"| {f:g} | {med['andreff_rot']:.3f} | {med['ours_rot']:.3f} | "
             f"{med['andreff_mm']:.2f} | {med['ours_mm']:.2f} | "
             f"{med['ours_mm'] / med['andreff_mm']:.2f} | {100 * med['andreff_scale']:.2f}% | "
-            f"{100 * med['ours_scale']:.2f}% | {100 * within:.0f}% |"
+            f"{100 * med['ours_scale']:.2f}% | {100 * within:.0f}% | "
+            f"{bound:.2f}, {rms['andreff_mm']:.2f}, {rms['ours_mm']:.2f} | "
+            f"{bound / rms['andreff_mm']:.2f} | {rms['ours_mm'] / bound:.2f} |"
         )
     held = [r["auto_held"] for r in results if "auto_held" in r]
     print(

@@ -88,3 +88,21 @@ def test_bad_scale_options():
         handeye.calibrate(d.T_base_gripper, d.T_cam_target, scale="metric")
     with pytest.raises(InputError, match="needs method='auto'"):
         handeye.calibrate(d.T_base_gripper, d.T_cam_target, method="tsai", scale="estimate")
+
+
+@pytest.mark.parametrize("setup", ["eye-in-hand", "eye-to-hand"])
+def test_the_bound_with_the_scale_estimated(setup):
+    """The Cramér-Rao bound with the scale as a 13th parameter: X's translation bound is above
+    the one with the scale known (one more parameter to estimate never tightens it), the scale's
+    own bound is positive, and Monte Carlo of the estimate is near it (benchmarks/scale.py
+    compares it with Andreff's method with scale)."""
+    d = simulate(20, setup=setup, noise=Noise(0.02, 0.2, 0.1, 1.0), rng=3)
+    args = (d.true_T_base_gripper, d.true_T_cam_target, d.X, d.Y)
+    known = L.cramer_rao_bound(*args, setup=setup, noise=d.noise.model())
+    free = L.cramer_rao_bound(*args, setup=setup, noise=d.noise.model(), scale=1.0)
+    assert known.shape == (12, 12) and free.shape == (13, 13)
+    assert np.trace(free[3:6, 3:6]) > np.trace(known[3:6, 3:6])
+    assert np.linalg.eigvalsh(free[:12, :12] - known).min() > -1e-15
+    assert free[12, 12] > 0
+    cal = handeye.calibrate(d.T_base_gripper, d.T_cam_target, setup=setup, scale="estimate")
+    assert cal.scale.std == pytest.approx(np.sqrt(free[12, 12]), rel=0.3)

@@ -437,19 +437,39 @@ def fit_maximum_likelihood(
 
 
 def information(
-    T_base_gripper: Array, T_cam_target: Array, X: Array, Y: Array, *, setup: str, noise: NoiseModel
+    T_base_gripper: Array,
+    T_cam_target: Array,
+    X: Array,
+    Y: Array,
+    *,
+    setup: str,
+    noise: NoiseModel,
+    scale: float | None = None,
 ) -> Array:
     """The Schur complement ``S`` (12, 12) at (X, Y) with the true poses at the measured ones:
-    the information about (X, Y) the data holds (its inverse is the Cramér-Rao bound there)."""
-    problem = PoseProblem(T_base_gripper, T_cam_target, setup, noise, RobustLoss())
-    state = State((X, Y), T_base_gripper)
+    the information about (X, Y) the data holds (its inverse is the Cramér-Rao bound there);
+    with a camera translation ``scale`` (metres per camera unit) estimated too, (13, 13) with
+    the scale last."""
+    problem = PoseProblem(
+        T_base_gripper, T_cam_target, setup, noise, RobustLoss(), scale=scale is not None
+    )
+    state = State((X, Y) if scale is None else (X, Y, float(scale)), T_base_gripper)
     ev = problem.evaluate(state)
     return normal_equations(problem.linearize(state, ev), ev, np.ones(len(ev.rows)), 0.0).S
 
 
 def cramer_rao_bound(
-    T_base_gripper: Array, T_cam_target: Array, X: Array, Y: Array, *, setup: str, noise: NoiseModel
+    T_base_gripper: Array,
+    T_cam_target: Array,
+    X: Array,
+    Y: Array,
+    *,
+    setup: str,
+    noise: NoiseModel,
+    scale: float | None = None,
 ) -> Array:
     """The Cramér-Rao bound (12, 12) on (X, Y) at noise-free poses: the inverse of
-    :func:`information` (the true gripper poses marginalised). Pass the TRUE poses, X and Y."""
-    return covariance_of(information(T_base_gripper, T_cam_target, X, Y, setup=setup, noise=noise))
+    :func:`information` (the true gripper poses marginalised); (13, 13) with the camera
+    translation ``scale`` estimated too. Pass the TRUE poses, X, Y (and scale)."""
+    S = information(T_base_gripper, T_cam_target, X, Y, setup=setup, noise=noise, scale=scale)
+    return covariance_of(S)
