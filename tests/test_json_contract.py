@@ -93,6 +93,10 @@ def image_results() -> dict[str, dict[str, Any]]:
         G, dets, board, robot_noise="estimated", refine_intrinsics=True, scale="estimate"
     )
     out["images auto, refined"] = calibrate_from_images(G, dets, board, refine_intrinsics=True)
+    # the robot held exact on a noisy robot: the model does not fit (uncertainty.note)
+    out["images robot fixed"] = calibrate_from_images(
+        G, dets, board, intrinsics=CAMERA, robot_noise="fixed", scale="fixed"
+    )
     G, dets, _, _, _ = synthetic(board, "eye-to-hand", seed=1, n=12)
     out["images eye-to-hand"] = calibrate_from_images(
         G, dets, board, intrinsics=CAMERA, setup="eye-to-hand"

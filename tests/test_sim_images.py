@@ -147,7 +147,9 @@ def test_the_pipeline_recovers_X_to_the_accuracy_the_noise_allows(render_small, 
 def test_robot_noise_auto_chooses_by_held_out_images(tmp_path: Path, small_camera) -> None:
     """White robot noise (the simulation's, here 0.05 deg and 0.2 mm): the robot model and the
     intrinsics are chosen by the held-out images (one Gauss-Newton step from the full fit,
-    checked here against refits without each image), by the one-standard-error rule."""
+    checked here against refits without each image), by the one-standard-error rule; the robot
+    held exact predicts as well (within a standard error) but does not fit the corners, so the
+    robot estimated, the model of these data, is taken."""
     from handeye.estimation.reprojection import leave_one_image_out
 
     rs = render_image_set(
@@ -162,7 +164,11 @@ def test_robot_noise_auto_chooses_by_held_out_images(tmp_path: Path, small_camer
     assert cal.diagnostics["refinement"]["robot_model"] == chosen.split(",")[0].split()[1]
     for label, rms in table.items():  # nothing predicts better by more than a standard error
         assert rms > table[chosen] - selection["standard_error_px"][label] - 1e-9
-    assert cal.fit is not None
-    one_step, exact = leave_one_image_out(cal.fit), leave_one_image_out(cal.fit, exact=True)
+    assert chosen.startswith("robot estimated") and "does not fit the corners" in selection["why"]
+    assert cal.adequacy is not None and cal.adequacy.adequate
+    fixed = calibrate_from_images(rs.T_base_gripper, rs.folder, CHARUCO, robot_noise="fixed")
+    assert fixed.adequacy is not None and not fixed.adequacy.adequate
+    assert fixed.fit is not None
+    one_step, exact = leave_one_image_out(fixed.fit), leave_one_image_out(fixed.fit, exact=True)
     assert one_step.rms_px == pytest.approx(exact.rms_px, rel=0.03)
     np.testing.assert_allclose(one_step.steps[:, :12], exact.steps[:, :12], atol=2e-4)

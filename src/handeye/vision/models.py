@@ -66,6 +66,7 @@ __all__ = [
     "floored_jackknife",
     "image_adequacy_bound",
     "image_uncertainty",
+    "pnp_sigma_px",
 ]
 
 Array = NDArray[np.float64]
@@ -176,10 +177,14 @@ def choose_model(
     cands: list[Candidate],
     robot_noise: tuple[float, float] | str,
     data: tuple[Array, Corners, Array, Array, Array, Array, str, Loss],
+    pnp_sigma_px: float | None = None,
 ) -> tuple[ReprojectionFit, HeldOutImages, Candidate, ModelChoice | None]:
     """The candidate of the one-standard-error rule on held-out images (module docstring): its
     fit (to convergence), its held-out images, the candidate, and the record of the choice (None
-    with one candidate or fewer than :data:`MIN_CV_IMAGES` images: the simplest candidate)."""
+    with one candidate or fewer than :data:`MIN_CV_IMAGES` images: the simplest candidate).
+    With the pixel sigma of the images' own PnP poses ``pnp_sigma_px``, a chosen model that does
+    not fit the corners gives way to one that does and predicts as well
+    (:func:`_prefer_fitting`)."""
     n, n_intrinsics = len(data[0]), 4 + len(data[3])
     cands = sorted(cands, key=lambda c: c.freedom(n, n_intrinsics))
     if len(cands) == 1 or n < MIN_CV_IMAGES:
@@ -205,14 +210,59 @@ def choose_model(
         if other in cands:
             evaluate([other])
             chosen, why = _one_standard_error([chosen, other], held, why)
+    fitting = {}
+    if pnp_sigma_px is not None:
+        fitting = {c: _fits_the_corners(f, pnp_sigma_px) for c, f in fits.items()}
+    chosen, why = _prefer_fitting(chosen, why, list(fits), held, fitting)
     method = CV_METHOD
     if step > 1:
         method += f", on every {step}th corner of each image ({len(sub[1])} of {len(corners)})"
     fit = _fit(chosen, robot_noise, data, fits[chosen], 50)  # on every corner, to the end
     full = leave_one_image_out(fit)
-    rechosen = _rechosen(first, robots, held, chosen)
+    rechosen = _rechosen(first, robots, held, chosen, fitting)
     record = _record(list(fits), held, chosen, why, method, rechosen)
     return fit, _with_choice(full, fits, held, chosen, rechosen), chosen, record
+
+
+def _fits_the_corners(fit: ReprojectionFit, pnp_sigma_px: float) -> bool:
+    """Whether the chain's corner RMS of a fit is within :data:`ADEQUACY_RATIO_BOUND` times the
+    sigma its model predicts: the images' own PnP sigma plus the robot's estimated noise in
+    pixels (the test of :func:`corner_adequacy`, on the corners of the choice)."""
+    predicted = math.sqrt(pnp_sigma_px**2 + _robot_pixel_variance(fit))
+    return fit.chain_rms_px <= ADEQUACY_RATIO_BOUND * predicted
+
+
+def _prefer_fitting(
+    chosen: Candidate,
+    why: str,
+    cands: list[Candidate],
+    held: dict[Candidate, HeldOutImages],
+    fitting: dict[Candidate, bool],
+    keep: NDArray[np.bool_] | None = None,
+) -> tuple[Candidate, str]:
+    """A chosen model that does not fit the corners (``fitting``) gives way to the simplest
+    one that does and predicts the held-out images as well: not worse than the chosen one by
+    more than the standard error of the difference. The held-out error of an image carries its
+    robot pose's own error whatever the model, so on a real arm the robot estimated predicts
+    hardly better than the robot held exact while only it explains the corners (and a model
+    that fits is what the reported uncertainty needs); a model that predicts clearly worse is
+    never taken."""
+    if fitting.get(chosen, True):
+        return chosen, why
+    for c in cands:  # in order of freedom
+        if c == chosen or not fitting.get(c, False):
+            continue
+        d = held[c].squared_px - held[chosen].squared_px
+        if keep is not None:
+            d = d[keep]
+        se = math.sqrt(len(d) * float(np.var(d, ddof=1)))
+        if float(np.sum(d)) <= se:
+            return c, (
+                f"{chosen.label} does not fit the corners (their scatter through the chain is "
+                f"beyond {ADEQUACY_RATIO_BOUND} times what its model predicts), {c.label} fits "
+                "them and predicts the held-out images as well (within one standard error)"
+            )
+    return chosen, why
 
 
 def _rechosen(
@@ -220,6 +270,7 @@ def _rechosen(
     robots: list[str],
     held: dict[Candidate, HeldOutImages],
     chosen: Candidate,
+    fitting: dict[Candidate, bool],
 ) -> dict[int, Candidate]:
     """The images without which the same rule chooses another candidate, and that candidate:
     the rule of :func:`choose_model` on the held-out errors of the other images (each image's
@@ -234,6 +285,7 @@ def _rechosen(
             other = Candidate(robot, c.refine_intrinsics, c.scale)
             if other in held:
                 c, _ = _one_standard_error([c, other], held, keep=keep)
+        c, _ = _prefer_fitting(c, "", list(held), held, fitting, keep)
         if c != chosen:
             out[v] = c
     return out
@@ -357,13 +409,11 @@ def corner_adequacy(
 ) -> CornerAdequacy:
     """:class:`~handeye.vision.result.CornerAdequacy` of a fit, with the images' own poses
     ``T_cam_target`` (n, 4, 4) under the intrinsics ``K``, ``dist`` (the corners unscaled)."""
-    e_pnp = pose_reprojection(T_cam_target, corners, K, dist)
-    m, n = len(corners), len(T_cam_target)
+    m = len(corners)
     sol = fit.solution
     p = _determined(sol.reduced.S) if sol is not None else 12
-    sse_pnp = float(np.sum(e_pnp * e_pnp))
-    dof_pnp, dof_chain = max(2 * m - 6 * n, 1), max(2 * m - p, 1)
-    pnp_sigma = math.sqrt(sse_pnp / dof_pnp)
+    pnp_sigma, sse_pnp, dof_pnp = _pnp_scatter(T_cam_target, corners, K, dist)
+    dof_chain = max(2 * m - p, 1)
     sse_chain = m * fit.chain_rms_px**2
     return CornerAdequacy(
         pnp_rms_px=math.sqrt(sse_pnp / m),
@@ -375,6 +425,22 @@ def corner_adequacy(
         dof_chain=dof_chain,
         bound=ADEQUACY_RATIO_BOUND,
     )
+
+
+def pnp_sigma_px(T_cam_target: Array, corners: Corners, K: Array, dist: Array) -> float:
+    """The pixel sigma of the corners under the images' own poses ``T_cam_target`` (n, 4, 4):
+    ``sqrt(SSE / (2m - 6n))``, the measure of the pixel noise a corner model is held to."""
+    return _pnp_scatter(T_cam_target, corners, K, dist)[0]
+
+
+def _pnp_scatter(
+    T_cam_target: Array, corners: Corners, K: Array, dist: Array
+) -> tuple[float, float, int]:
+    """The PnP pixel sigma, its sum of squares and its degrees of freedom."""
+    e = pose_reprojection(T_cam_target, corners, K, dist)
+    sse = float(np.sum(e * e))
+    dof = max(2 * len(corners) - 6 * len(T_cam_target), 1)
+    return math.sqrt(sse / dof), sse, dof
 
 
 def _determined(S: Array) -> int:

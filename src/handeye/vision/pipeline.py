@@ -96,6 +96,7 @@ from handeye.vision.models import (
     choose_model,
     corner_adequacy,
     image_uncertainty,
+    pnp_sigma_px,
 )
 from handeye.vision.plausibility import check_board_spec, spec_hint, visible_chessboard
 from handeye.vision.pnp import PoseCandidate, pose_candidates, refine_pose, reorder_corners
@@ -643,7 +644,10 @@ def _refine(
     robot_noise, refine_intrinsics, scale, source, loss = model
     cands = candidates(robot_noise, refine_intrinsics, scale, source)
     fit, held, chosen, choice = choose_model(
-        cands, robot_noise, (G, corners, camera.K, camera.dist, start.X, start.Y, setup, loss)
+        cands,
+        robot_noise,
+        (G, corners, camera.K, camera.dist, start.X, start.Y, setup, loss),
+        pnp_sigma_px(T, corners, camera.K, camera.dist),
     )
     final = camera
     if chosen.refine_intrinsics:  # the calibration's figures belong to the camera before
