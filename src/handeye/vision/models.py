@@ -16,7 +16,13 @@ predicts better by more than the standard error of the difference (the one-stand
 ``sum_v (e_v' - e_v) < -sqrt(n var_v(e_v' - e_v))``: held-out prediction never favours freedom
 for its own sake, as the in-sample fit does. The intrinsics and the scale are chosen first with
 the robot held exact; the robot's noise estimated is then tried with the chosen intrinsics and
-scale (one fit of the costly model rather than four).
+scale (one fit of the costly model rather than four). A choice that does not fit the corners
+(their scatter through the chain beyond :data:`ADEQUACY_RATIO_BOUND` times the PnP sigma plus
+the robot's noise in pixels) gives way to the simplest candidate that fits them and predicts
+the held-out images as well (not worse by more than the standard error of the difference): an
+image's held-out error carries its own robot pose's error whatever the model, so on a real arm
+the held-out figures hardly tell the robot held exact from the robot estimated, while only the
+latter explains the corners.
 
 **Adequacy** (:func:`corner_adequacy`, :class:`~handeye.vision.result.CornerAdequacy`): the
 chain's corner errors against the model's prediction, with the images' own PnP poses as the
