@@ -1,0 +1,121 @@
+"""A rig of several cameras on one robot, with known camera-to-camera truth.
+
+:func:`simulate_cameras` takes one trajectory of :func:`handeye.sim.simulate` (camera 0, the
+robot's noise) and adds cameras rigidly attached to camera 0: a stereo head on the gripper
+(eye-in-hand, 5-15 cm baselines) or fixed cameras beside camera 0 (eye-to-hand, 15-40 cm), each
+turned towards the point 0.45 m in front of camera 0 and rolled by up to 10 degrees. Since every
+camera is rigid to camera 0, ``T_cam_target[c] = inv(T_cam0_cam[c]) @ T_cam0_target`` in both
+setups; each camera has its own noise, and views may be missing (all NaN).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from handeye.errors import InputError
+from handeye.geometry import matrix_from_rotvec, transform_from, transform_inverse
+from handeye.geometry.se3 import RandomLike, _rng
+from handeye.sim.trajectories import Noise, add_noise, simulate
+
+__all__ = ["SimulatedCameras", "draw_camera_rig", "simulate_cameras"]
+
+Array = NDArray[np.float64]
+
+#: Baselines (metres) of the cameras from camera 0, per setup.
+BASELINES_M = {"eye-in-hand": (0.05, 0.15), "eye-to-hand": (0.15, 0.40)}
+#: Depth (metres) on camera 0's axis the other cameras look at.
+CONVERGENCE_M = 0.45
+
+
+@dataclass(frozen=True)
+class SimulatedCameras:
+    """A synthetic several-camera set: per camera ``X``, ``Y`` and ``T_cam0_cam`` (k, 4, 4), the
+    measured robot poses (n, 4, 4), the camera poses (k, n, 4, 4; all NaN where not ``seen``) and
+    the true robot poses. ``T_base_gripper @ X[c] @ T_cam_target[c] = Y[c]`` (eye-in-hand) or
+    ``T_base_gripper @ X[c] = Y[c] @ T_cam_target[c]`` holds for the true poses."""
+
+    setup: str
+    X: Array
+    Y: Array
+    T_cam0_cam: Array
+    T_base_gripper: Array
+    T_cam_target: Array
+    seen: NDArray[np.bool_]
+    true_T_base_gripper: Array
+    noise: Noise
+
+
+def draw_camera_rig(k: int, setup: str, gen: np.random.Generator) -> Array:
+    """``T_cam0_cam`` (k, 4, 4) of a rig of ``k`` cameras (the first the identity)."""
+    lo, hi = BASELINES_M[setup]
+    rig = [np.eye(4)]
+    for _ in range(k - 1):
+        direction = np.append(gen.normal(size=2), 0.2 * gen.normal())
+        position = gen.uniform(lo, hi) * direction / np.linalg.norm(direction)
+        z = np.array([0.0, 0.0, CONVERGENCE_M]) - position
+        z /= np.linalg.norm(z)
+        x = np.cross([0.0, 1.0, 0.0], z)
+        x /= np.linalg.norm(x)
+        R = np.stack([x, np.cross(z, x), z], axis=-1)
+        roll = matrix_from_rotvec(np.radians(gen.uniform(-10.0, 10.0)) * np.array([0, 0, 1.0]))
+        rig.append(transform_from(R @ roll, position))
+    return np.stack(rig)
+
+
+def simulate_cameras(
+    n: int = 20,
+    cameras: int = 2,
+    *,
+    setup: str = "eye-in-hand",
+    noise: Noise | None = None,
+    rng: RandomLike = None,
+    missing: float = 0.0,
+    spread_deg: float = 40.0,
+) -> SimulatedCameras:
+    """A synthetic set of ``n`` robot poses seen by ``cameras`` cameras (module docstring).
+
+    Parameters
+    ----------
+    n, setup, noise, spread_deg:
+        As :func:`handeye.sim.simulate` (the camera noise for every camera, drawn independently).
+    cameras:
+        Number of cameras (at least 1).
+    missing:
+        Probability that a camera did not see the target at a pose (its pose is then all NaN);
+        every camera keeps at least 3 views.
+    """
+    if cameras < 1:
+        raise InputError(f"simulate_cameras needs at least 1 camera; got {cameras}")
+    if not 0.0 <= missing < 1.0:
+        raise InputError(f"missing: expected a probability in [0, 1), got {missing}")
+    gen = _rng(rng)
+    noise = Noise.typical() if noise is None else noise
+    base = simulate(n, setup=setup, noise=noise, rng=gen, spread_deg=spread_deg)
+    rig = draw_camera_rig(cameras, setup, gen)
+    true_C = transform_inverse(rig)[:, None] @ base.true_T_cam_target[None]  # (k, n, 4, 4)
+    C = np.concatenate(
+        [
+            base.T_cam_target[None],
+            add_noise(
+                true_C[1:],
+                np.radians(noise.camera_rotation_deg),
+                noise.camera_translation_mm / 1e3,
+                gen,
+            ),
+        ]
+    )
+    seen = gen.uniform(size=(cameras, n)) >= missing
+    for c in range(cameras):
+        if seen[c].sum() < 3:
+            seen[c, gen.choice(n, size=3, replace=False)] = True
+    C[~seen] = np.nan
+    if setup == "eye-in-hand":
+        X, Y = base.X @ rig, np.broadcast_to(base.Y, rig.shape).copy()
+    else:
+        X, Y = np.broadcast_to(base.X, rig.shape).copy(), base.Y @ rig
+    return SimulatedCameras(
+        setup, X, Y, rig, base.T_base_gripper, C, seen, base.true_T_base_gripper, noise
+    )
