@@ -254,6 +254,7 @@ def read_poses(
     *,
     units: str = "m",
     quaternion_order: str | None = None,
+    missing: bool = False,
 ) -> PoseSet:
     """Read a pose file of any format of :data:`FORMATS` (docs/formats.md).
 
@@ -270,6 +271,10 @@ def read_poses(
     quaternion_order:
         ``"wxyz"`` or ``"xyzw"``: read the four quaternion numbers of each pose in this order,
         whatever the file's column names or format say (the positional order is overridden).
+    missing:
+        Allow missing views (several cameras, :func:`handeye.calibrate_cameras`): a row whose
+        pose numbers are all ``nan`` (its stamp, if any, a number) is a pose the camera did not
+        see, returned as a pose of NaN; a row partly ``nan`` is still an error.
 
     Returns
     -------
@@ -300,7 +305,7 @@ def read_poses(
             )
         layout = layout._replace(quaternion_order=quaternion_order)
     with np.errstate(over="ignore", invalid="ignore"):  # huge numbers are refused by name below
-        return _assemble(table, layout, source, units, scale)
+        return _assemble(table, layout, source, units, scale, missing)
 
 
 def _read_text(path: Path, source: str) -> str:
@@ -684,11 +689,31 @@ _READERS: dict[str, Callable[[str, str], tuple[_Table, _Layout]]] = {
 # assembly -----------------------------------------------------------------------------------
 
 
-def _assemble(table: _Table, layout: _Layout, source: str, units: str, scale: float) -> PoseSet:
-    """Check the numbers of a table and build the poses (metres, wxyz, unit rotations)."""
+#: The pose numbers a missing row is read as before it becomes NaN: the identity in each form
+#: (a quaternion of unit norm in any order).
+_PLACEHOLDER = {
+    "matrix": np.eye(4).ravel(),
+    "rotvec": np.zeros(6),
+    "quaternion": np.array([0.0, 0.0, 0.0, 0.5, 0.5, 0.5, 0.5]),
+}
+
+
+def _assemble(
+    table: _Table, layout: _Layout, source: str, units: str, scale: float, missing: bool = False
+) -> PoseSet:
+    """Check the numbers of a table and build the poses (metres, wxyz, unit rotations); with
+    ``missing``, rows of all-NaN pose numbers become poses of NaN."""
     values, lines = table.values, table.lines
     if len(values) == 0:
         raise InputError(f"{source}: no poses")
+    absent: NDArray[np.bool_] = np.zeros(len(values), dtype=bool)
+    if missing:
+        absent = np.asarray(np.isnan(values[:, int(layout.has_stamp) :]).all(axis=1))
+        if absent.all():
+            raise InputError(f"{source}: every pose is missing (nan)")
+        values = values.copy()
+        values[absent, int(layout.has_stamp) :] = _PLACEHOLDER[layout.rotation]
+        table = table._replace(values=values)
     _check_finite(table, source)
     stamps = values[:, 0].copy() if layout.has_stamp else None
     if stamps is not None:
@@ -708,8 +733,12 @@ def _assemble(table: _Table, layout: _Layout, source: str, units: str, scale: fl
         order = layout.quaternion_order or "wxyz"
         R = matrix_from_quat(_unit_quaternions(_wxyz_from(raw, order), lines, source, warnings))
         t = body[:, :3]
+    poses = transform_from(R, t * scale)
+    poses[absent] = np.nan
+    if raw is not None:
+        raw[absent] = np.nan
     return PoseSet(
-        poses=transform_from(R, t * scale),
+        poses=poses,
         stamps=stamps,
         source=source,
         lines=None if lines is None else lines.copy(),
