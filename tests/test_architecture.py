@@ -29,6 +29,7 @@ LAYERS = {
     "records": 6,
     "result": 6,
     "calibration": 6,
+    "cameras": 6,
     "compare": 6,
     "planning": 6,
     "streams": 6,

@@ -72,6 +72,10 @@ def pose_results() -> dict[str, dict[str, Any]]:
         camera_stamps=s.camera_stamps,
         time_offset="auto",
     )
+    from handeye.sim.cameras import simulate_cameras
+
+    rig = simulate_cameras(12, 2, rng=5, missing=0.1)
+    out["cameras"] = handeye.calibrate_cameras(rig.T_base_gripper, list(rig.T_cam_target))
     return {name: cal.to_dict() for name, cal in out.items()}
 
 

@@ -10,6 +10,7 @@ import logging
 from handeye import geometry, motions, solvers
 from handeye._version import __version__
 from handeye.calibration import calibrate
+from handeye.cameras import MultiCameraCalibration, calibrate_cameras
 from handeye.compare import compare
 from handeye.diagnostics.doctor import diagnose
 from handeye.errors import (
@@ -31,10 +32,12 @@ __all__ = [
     "Frames",
     "HandEyeError",
     "InputError",
+    "MultiCameraCalibration",
     "NoiseModel",
     "Plan",
     "__version__",
     "calibrate",
+    "calibrate_cameras",
     "compare",
     "diagnose",
     "geometry",
