@@ -54,6 +54,8 @@ examples:
                     --frames base_link,tool0,camera_link,board
   handeye calibrate --robot RobotPosesVec.txt --images kuka_2/ --board chessboard:17x24:0.015 \\
                     -o result.json --report report.html    # image k pairs with robot pose k
+  handeye calibrate --robot r.csv --camera left.csv --camera right.csv \\
+                    --camera-names left,right -o rig.json  # several cameras, jointly
 
 exit codes: 0 success, 1 calibration failed (degenerate motion, or a failed fit: residuals
 beyond any plausible noise, unless --force), 2 bad usage or bad input, 3 internal error
@@ -70,7 +72,7 @@ def add_parser(commands: Any) -> None:
         epilog=EXAMPLES,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    add_input_arguments(p)
+    add_input_arguments(p, cameras=True)
     add_image_arguments(p)
     add_calibration_arguments(p, solvers.names())
     add_stream_arguments(p)
@@ -146,7 +148,8 @@ def add_calibration_arguments(p: argparse.ArgumentParser, methods: list[str]) ->
     model.add_argument(
         "--frames",
         metavar="BASE,GRIPPER,CAMERA,TARGET",
-        help="frame names for the result and the exports",
+        help="frame names for the result and the exports; with k cameras k + 3 names, "
+        "BASE,GRIPPER,CAMERA0,...,TARGET",
     )
 
 
@@ -170,7 +173,12 @@ def add_image_arguments(p: argparse.ArgumentParser) -> None:
         "poses from images (with --robot; image k pairs with robot pose k, images in natural "
         "order of their names)"
     )
-    images.add_argument("--images", metavar="DIR", help="a folder of images of the board")
+    images.add_argument(
+        "--images",
+        action="append",
+        metavar="DIR",
+        help="a folder of images of the board; repeat for several cameras (one folder each)",
+    )
     images.add_argument(
         "--board",
         metavar="SPEC",
@@ -180,9 +188,10 @@ def add_image_arguments(p: argparse.ArgumentParser) -> None:
     )
     images.add_argument(
         "--intrinsics",
+        action="append",
         metavar="FILE",
         help="camera intrinsics (.json, OpenCV .yaml/.xml, ROS camera_info .yaml); default: "
-        "calibrated from the same images",
+        "calibrated from the same images; with several --images, once per folder in order",
     )
     images.add_argument(
         "--refine-intrinsics",
@@ -212,11 +221,19 @@ def add_image_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from handeye.cli.cameras import camera_count, run_cameras
 
+    cameras = camera_count(args)  # one camera: the plain options of the path below
     exports = parse_exports(args.export)
     check_output_name(args.output)
     outputs = [("-o", args.output), ("--report", args.report)]
     outputs += [(f"--export {kind}", path) for kind, _, path in exports]
+    if cameras > 1:
+        files = [args.robot, *(args.camera or []), *(args.images or []), *(args.intrinsics or [])]
+        check_outputs(outputs, files)
+        return run_cameras(args, exports, noise_from(args.noise), cameras)
+    if args.camera_names:
+        raise InputError("--camera-names needs several cameras (--camera or --images repeated)")
     check_outputs(outputs, [args.robot, args.camera, args.bag, args.images, args.intrinsics])
     noise = noise_from(args.noise)
     frames = frames_from(args.frames, args.setup)

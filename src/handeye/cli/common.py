@@ -58,13 +58,30 @@ class Inputs:
     camera_reordered: Array | None = None
 
 
-def add_input_arguments(parser: argparse.ArgumentParser) -> None:
-    """Robot and camera poses from files (``--robot``, ``--camera``) or a bag (``--bag``)."""
+def add_input_arguments(parser: argparse.ArgumentParser, *, cameras: bool = False) -> None:
+    """Robot and camera poses from files (``--robot``, ``--camera``) or a bag (``--bag``); with
+    ``cameras``, ``--camera`` is repeatable (a list: several cameras on one robot)."""
     files = parser.add_argument_group("poses from files")
     files.add_argument(
         "--robot", metavar="FILE", help="robot poses T_base_gripper (csv, tum, mat4, json, yaml)"
     )
-    files.add_argument("--camera", metavar="FILE", help="camera poses T_cam_target (same formats)")
+    if cameras:
+        files.add_argument(
+            "--camera",
+            action="append",
+            metavar="FILE",
+            help="camera poses T_cam_target (same formats); repeat for several cameras on one "
+            "robot (camera 0 first; a view a camera missed: a row of nan, or no row with stamps)",
+        )
+        files.add_argument(
+            "--camera-names",
+            metavar="A,B,...",
+            help="with several cameras: their frame names (default camera0, camera1, ...)",
+        )
+    else:
+        files.add_argument(
+            "--camera", metavar="FILE", help="camera poses T_cam_target (same formats)"
+        )
     files.add_argument(
         "--robot-format",
         choices=FORMATS,

@@ -22,6 +22,7 @@ examples:
   handeye simulate -o sim/ --noise 0.02,0.2,0.1,1.0 --units mm --seed 7
   handeye simulate -o streams/ --stream --format tum --robot-rate 500 --time-offset -0.08
   handeye simulate -o sim/ --arm panda --poses 20     # a Franka Panda with real-arm errors
+  handeye simulate -o rig/ --cameras 2 --missing 0.1  # a stereo head: camera0.csv, camera1.csv
 """
 
 
@@ -59,6 +60,22 @@ def add_parser(commands: Any) -> None:
     p.add_argument("--units", choices=("m", "mm"), default="m", help="translation units to write")
     p.add_argument("--stamps", action="store_true", help="write stamps (always for tum)")
     p.add_argument("--seed", type=nonnegative_int, default=0)
+    p.add_argument(
+        "--cameras",
+        type=positive_int,
+        default=1,
+        metavar="K",
+        help="several cameras on the robot (handeye.sim.cameras): writes camera0 .. camera<K-1> "
+        "and the camera-to-camera truth (default 1: camera.<ext>)",
+    )
+    p.add_argument(
+        "--missing",
+        type=float,
+        default=0.0,
+        metavar="FRACTION",
+        help="with --cameras: share of views a camera did not see (left out of its file; the "
+        "files are then stamped so that they pair by stamp)",
+    )
     add_stream_simulation_arguments(p)
     p.set_defaults(run=run)
 
@@ -76,6 +93,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--outliers: expected a fraction in [0, 1), got {args.outliers}")
     if args.arm is not None:
         return run_arm(args, levels)
+    if args.cameras > 1 or args.missing:
+        return run_cameras(args, levels)
     data = simulate(
         args.poses,
         setup=args.setup,
@@ -151,5 +170,79 @@ def run_arm(args: argparse.Namespace, levels: list[float]) -> int:
     print(
         f"handeye simulate: {args.poses} {args.setup} poses of a {args.arm} -> {robot}, "
         f"{camera}, {path}"
+    )
+    return 0
+
+
+def run_cameras(args: argparse.Namespace, levels: list[float]) -> int:
+    """``--cameras K``: one robot file, a file per camera (the views a camera missed left out,
+    stamped), and ``truth.json`` with X, Y and ``T_cam0_cam`` per camera."""
+    import numpy as np
+
+    from handeye import io
+    from handeye.sim import Noise
+    from handeye.sim.cameras import simulate_cameras
+
+    if args.cameras < 2:
+        raise InputError("--missing needs --cameras 2 or more")
+    if args.outliers:
+        raise InputError("--outliers cannot be combined with --cameras")
+    if not 0.0 <= args.missing < 1.0:
+        raise InputError(f"--missing: expected a fraction in [0, 1), got {args.missing}")
+    data = simulate_cameras(
+        args.poses,
+        args.cameras,
+        setup=args.setup,
+        noise=Noise(*levels),
+        rng=args.seed,
+        missing=args.missing,
+    )
+    folder = Path(args.output)
+    folder.mkdir(parents=True, exist_ok=True)
+    ext = DEFAULT_SUFFIX[args.format]
+    stamps = np.arange(args.poses, dtype=np.float64) + 1700000000.0
+    stamped = args.stamps or args.format == "tum" or not data.seen.all()
+    paths = [folder / f"robot{ext}"] + [folder / f"camera{c}{ext}" for c in range(args.cameras)]
+    io.write_poses(
+        paths[0], data.T_base_gripper, stamps=stamps if stamped else None,
+        format=args.format, units=args.units,
+    )  # fmt: skip
+    for c in range(args.cameras):
+        seen = data.seen[c]
+        io.write_poses(
+            paths[c + 1], data.T_cam_target[c][seen], stamps=stamps[seen] if stamped else None,
+            format=args.format, units=args.units,
+        )  # fmt: skip
+    truth = {
+        "setup": data.setup,
+        "cameras": [
+            {
+                "name": f"camera{c}",
+                "X": data.X[c].tolist(),
+                "Y": data.Y[c].tolist(),
+                "T_cam0_cam": data.T_cam0_cam[c].tolist(),
+                "missing": np.flatnonzero(~data.seen[c]).tolist(),
+            }
+            for c in range(args.cameras)
+        ],
+        "noise": dict(
+            zip(
+                (
+                    "robot_rotation_deg",
+                    "robot_translation_mm",
+                    "camera_rotation_deg",
+                    "camera_translation_mm",
+                ),
+                levels,
+                strict=True,
+            )
+        ),
+        "units": args.units,
+        "seed": args.seed,
+    }
+    io.atomic_write(folder / "truth.json", json.dumps(truth, indent=2) + "\n")
+    print(
+        f"handeye simulate: {args.poses} {args.setup} poses, {args.cameras} cameras -> "
+        f"{', '.join(map(str, paths))}, {folder / 'truth.json'}"
     )
     return 0
