@@ -98,3 +98,50 @@ def test_the_benchmark_runs() -> None:
 
     out = run_benchmark("cameras.py", "--smoke")
     assert "| eye-to-hand | 3 | 2 | 2 |" in out and "ellipsoid (6 dof)" in out, out[-2000:]
+
+
+def test_images_of_two_cameras(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Two rendered image folders of one rig: each through the image pipeline, then jointly."""
+    pytest.importorskip("cv2")
+    from handeye import io
+    from handeye.geometry import transform_inverse
+    from handeye.sim import Noise
+    from handeye.sim.cameras import simulate_cameras
+    from handeye.sim.images import CAMERA, ImageNoise, board_frame, write_views
+    from handeye.vision.intrinsics import Intrinsics, write_intrinsics
+
+    K = np.diag([0.5, 0.5, 1.0]) @ CAMERA.K  # half the resolution: a quick test
+    camera = Intrinsics(K=K, dist=CAMERA.dist, image_size=(512, 384))
+
+    spec = "chessboard:9x6:0.02"
+    d = simulate_cameras(8, 2, noise=Noise(0.01, 0.05), rng=3)
+    G, gen = d.true_T_base_gripper, np.random.default_rng(0)
+    for c in range(2):
+        C = transform_inverse(d.X[c]) @ transform_inverse(G) @ d.Y[c]
+        (tmp_path / f"cam{c}").mkdir()
+        write_views(
+            tmp_path / f"cam{c}", parse(spec), camera, C @ board_frame(spec), ImageNoise(), gen, 1
+        )
+    io.write_poses(tmp_path / "robot.csv", d.T_base_gripper)
+    write_intrinsics(camera, tmp_path / "intrinsics.json")
+    code, out, err = run(
+        capsys, "calibrate", "--robot", tmp_path / "robot.csv", "--board", spec,
+        "--images", tmp_path / "cam0", "--images", tmp_path / "cam1", "--no-cache", "--quiet",
+        "--intrinsics", tmp_path / "intrinsics.json", "--intrinsics", tmp_path / "intrinsics.json",
+        "--json",
+    )  # fmt: skip
+    assert code == 0, err
+    rel = json.loads(out)["cameras"][1]["T_cam0_cam"]
+    assert np.linalg.norm(np.asarray(rel["matrix"])[:3, 3] - d.T_cam0_cam[1][:3, 3]) < 1e-3
+    code, _, err = run(
+        capsys, "calibrate", "--robot", tmp_path / "robot.csv", "--board", spec,
+        "--images", tmp_path / "cam0", "--images", tmp_path / "cam1",
+        "--intrinsics", tmp_path / "intrinsics.json",
+    )  # fmt: skip
+    assert code == 2 and "once per --images folder (2), got 1" in err
+
+
+def parse(spec: str):  # type: ignore[no-untyped-def]
+    from handeye.vision.boards import parse_board
+
+    return parse_board(spec)
