@@ -31,7 +31,7 @@ import numpy as np
 import handeye
 from handeye.geometry import rotvec_from_matrix, transform_from, transform_inverse
 from handeye.sim import Noise
-from handeye.sim.cameras import simulate_cameras
+from handeye.sim.cameras import simulate_cameras, simulate_cameras_on_arm
 
 HAND_EYE = ("TSAI", "PARK", "HORAUD", "ANDREFF", "DANIILIDIS")
 CHI2_6_95 = 12.5916
@@ -115,11 +115,20 @@ def bound_ratios(d: Any, levels: tuple[float, ...]) -> list[float]:
     return out
 
 
-def run_set(task: tuple[str, int, int, int, float, tuple[float, ...]]) -> dict[str, Any]:
+def run_set(
+    task: tuple[str, int, str | None, int, int, float, tuple[float, ...]],
+) -> dict[str, Any]:
     """One seeded set: per camera the errors (joint, alone, each OpenCV method) of its own
-    transform, and for cameras 1.. the coverage flags of ``T_cam0_cam``."""
-    setup, k, n, seed, missing, levels = task
-    d = simulate_cameras(n, k, setup=setup, noise=Noise(*levels), rng=seed, missing=missing)
+    transform, and for cameras 1.. the coverage flags of ``T_cam0_cam``; on an ``arm`` the
+    robot's error is that arm's (``levels`` sets the cameras only) and no bound is computed."""
+    setup, k, arm, n, seed, missing, levels = task
+    if arm is None:
+        d = simulate_cameras(n, k, setup=setup, noise=Noise(*levels), rng=seed, missing=missing)
+    else:
+        d = simulate_cameras_on_arm(
+            arm, n, k, setup=setup, camera_rotation_deg=levels[2],
+            camera_translation_mm=levels[3], rng=seed, missing=missing,
+        )  # fmt: skip
     start = time.perf_counter()
     r = handeye.calibrate_cameras(d.T_base_gripper, list(d.T_cam_target), setup=setup)
     seconds = time.perf_counter() - start
@@ -140,13 +149,15 @@ def run_set(task: tuple[str, int, int, int, float, tuple[float, ...]]) -> dict[s
             row["ellipsoid"] = bool(e @ np.linalg.pinv(cov) @ e <= CHI2_6_95)
             row["axes"] = np.abs(e) <= Z_95 * np.sqrt(np.diag(cov))
         cams.append(row)
-    for c, ratio in enumerate(bound_ratios(d, levels)):
+    bounds = bound_ratios(d, levels) if arm is None else [np.nan] * k
+    for c, ratio in enumerate(bounds):
         cams[c]["bound"] = (ratio, ratio)
     return {"cameras": cams, "seconds": seconds}
 
 
 def median_of(results: list[dict[str, Any]], c: int, key: str, axis: int) -> float:
-    return float(np.nanmedian([res["cameras"][c][key][axis] for res in results]))
+    values = [res["cameras"][c][key][axis] for res in results]
+    return float(np.nanmedian(values)) if np.isfinite(values).any() else float("nan")
 
 
 def rms_ratio(results: list[dict[str, Any]], c: int) -> float:
@@ -193,6 +204,11 @@ def coverage_rows(setup: str, k: int, results: list[dict[str, Any]]) -> list[str
     return rows
 
 
+def label(cell: tuple[str, int, str | None]) -> str:
+    """The setup, with the arm's name on a real arm."""
+    return cell[0] if cell[2] is None else f"{cell[2]} {cell[0]}"
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sets", type=int, default=200, help="seeded sets per row")
@@ -202,6 +218,10 @@ def main() -> int:
         "--noise", default="0.02,0.2,0.1,1.0", metavar="RD,RMM,CD,CMM",
         help="1 sigma per axis: robot deg, robot mm, camera deg, camera mm",
     )  # fmt: skip
+    parser.add_argument(
+        "--arms", nargs="*", default=[], choices=("ur5e", "panda", "iiwa14"),
+        help="also on these real arms (handeye.sim.arms: systematic robot error)",
+    )  # fmt: skip
     parser.add_argument("--processes", type=int, default=2)
     parser.add_argument(
         "--smoke", action="store_true", help="2 sets of 12 poses per row, 1 process"
@@ -210,7 +230,12 @@ def main() -> int:
     if args.smoke:
         args.sets, args.poses, args.processes = 2, 12, 1
     levels = tuple(float(v) for v in args.noise.split(","))
-    cells = [(setup, k) for setup in ("eye-in-hand", "eye-to-hand") for k in (2, 3)]
+    cells = [
+        (setup, k, arm)
+        for arm in (None, *args.arms)
+        for setup in ("eye-in-hand", "eye-to-hand")
+        for k in (2, 3)
+    ]
     tasks = {
         cell: [(*cell, args.poses, seed, args.missing, levels) for seed in range(args.sets)]
         for cell in cells
@@ -224,7 +249,7 @@ def main() -> int:
     print(
         f"## Several cameras: {args.sets} sets per row, {args.poses} poses, "
         f"{100 * args.missing:.0f}% views missing, noise {args.noise} (robot deg, mm, camera "
-        "deg, mm)\n"
+        "deg, mm; on a real arm the robot's error is the arm's)\n"
     )
     print(
         "| setup | cameras | camera | sets | translation joint (mm) | alone (mm) | ratio | "
@@ -234,7 +259,7 @@ def main() -> int:
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for cell in cells:
-        print("\n".join(accuracy_rows(*cell, results[cell])))
+        print("\n".join(accuracy_rows(label(cell), cell[1], results[cell])))
     print("\nCoverage of the 95% intervals of T_cam0_cam (percent of sets):\n")
     print(
         "| setup | cameras | camera | sets | ellipsoid (6 dof) | rx | ry | rz | tx | ty | tz | "
@@ -242,7 +267,7 @@ def main() -> int:
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for cell in cells:
-        print("\n".join(coverage_rows(*cell, results[cell])))
+        print("\n".join(coverage_rows(label(cell), cell[1], results[cell])))
     seconds = [res["seconds"] for cell in cells for res in results[cell]]
     print(
         f"\ncalibrate_cameras: median {np.median(seconds):.2f} s per set; "

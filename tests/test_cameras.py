@@ -19,7 +19,7 @@ from handeye.geometry import (
     transform_inverse,
 )
 from handeye.sim import Noise
-from handeye.sim.cameras import simulate_cameras
+from handeye.sim.cameras import SimulatedCameras, simulate_cameras, simulate_cameras_on_arm
 
 
 def tangent(T: np.ndarray, T_ref: np.ndarray) -> np.ndarray:
@@ -148,17 +148,33 @@ def test_the_json_result_keeps_camera_0_on_top() -> None:
 def test_the_rig_simulator_holds_its_chains() -> None:
     for setup in ("eye-in-hand", "eye-to-hand"):
         d = simulate_cameras(6, 3, setup=setup, noise=Noise.none(), rng=9, missing=0.3)
-        G = d.true_T_base_gripper
-        for c in range(3):
-            seen = d.seen[c]
-            assert seen.sum() >= 3 and np.isnan(d.T_cam_target[c][~seen]).all()
-            C = d.T_cam_target[c][seen]
-            lhs = G[seen] @ d.X[c] @ C if setup == "eye-in-hand" else G[seen] @ d.X[c]
-            rhs = d.Y[c] if setup == "eye-in-hand" else d.Y[c] @ C
-            assert np.allclose(lhs, rhs, atol=1e-9)
-            expected = (d.X if setup == "eye-in-hand" else d.Y)[c]
-            start = (d.X if setup == "eye-in-hand" else d.Y)[0]
-            assert np.allclose(start @ d.T_cam0_cam[c], expected)
+        on_arm = simulate_cameras_on_arm(
+            "ur5e",
+            6,
+            3,
+            setup=setup,
+            rng=9,
+            missing=0.3,
+            camera_rotation_deg=0.0,
+            camera_translation_mm=0.0,
+        )
+        assert not np.allclose(on_arm.T_base_gripper, on_arm.true_T_base_gripper, atol=1e-5)
+        check_chains(d)
+        check_chains(on_arm)
+
+
+def check_chains(d: SimulatedCameras) -> None:
+    """``true_T_base_gripper X_c T_cam_target_c = Y_c`` (or ``G X_c = Y_c C_c``) per camera,
+    missing views all NaN, and ``T_cam0_cam`` the camera's transform from camera 0's."""
+    G, own = d.true_T_base_gripper, (d.X if d.setup == "eye-in-hand" else d.Y)
+    for c in range(len(d.X)):
+        seen = d.seen[c]
+        assert seen.sum() >= 3 and np.isnan(d.T_cam_target[c][~seen]).all()
+        C = d.T_cam_target[c][seen]
+        lhs = G[seen] @ d.X[c] @ C if d.setup == "eye-in-hand" else G[seen] @ d.X[c]
+        rhs = d.Y[c] if d.setup == "eye-in-hand" else d.Y[c] @ C
+        assert np.allclose(lhs, rhs, atol=1e-9)
+        assert np.allclose(own[0] @ d.T_cam0_cam[c], own[c])
 
 
 def test_a_row_of_nan_is_a_missing_view(tmp_path: Path) -> None:

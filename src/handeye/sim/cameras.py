@@ -6,11 +6,13 @@ robot's noise) and adds cameras rigidly attached to camera 0: a stereo head on t
 turned towards the point 0.45 m in front of camera 0 and rolled by up to 10 degrees. Since every
 camera is rigid to camera 0, ``T_cam_target[c] = inv(T_cam0_cam[c]) @ T_cam0_target`` in both
 setups; each camera has its own noise, and views may be missing (all NaN).
+:func:`simulate_cameras_on_arm` puts the rig on a real arm's trajectory (:mod:`handeye.sim.arms`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -20,7 +22,7 @@ from handeye.geometry import matrix_from_rotvec, transform_from, transform_inver
 from handeye.geometry.se3 import RandomLike, _rng
 from handeye.sim.trajectories import Noise, add_noise, simulate
 
-__all__ = ["SimulatedCameras", "draw_camera_rig", "simulate_cameras"]
+__all__ = ["SimulatedCameras", "draw_camera_rig", "simulate_cameras", "simulate_cameras_on_arm"]
 
 Array = NDArray[np.float64]
 
@@ -87,14 +89,57 @@ def simulate_cameras(
         Probability that a camera did not see the target at a pose (its pose is then all NaN);
         every camera keeps at least 3 views.
     """
+    _check(cameras, missing)
+    gen = _rng(rng)
+    noise = Noise.typical() if noise is None else noise
+    base = simulate(n, setup=setup, noise=noise, rng=gen, spread_deg=spread_deg)
+    return _with_rig(base, cameras, missing, noise, gen)
+
+
+def simulate_cameras_on_arm(
+    arm: str,
+    n: int = 20,
+    cameras: int = 2,
+    *,
+    setup: str = "eye-in-hand",
+    camera_rotation_deg: float = 0.05,
+    camera_translation_mm: float = 0.5,
+    rng: RandomLike = None,
+    missing: float = 0.0,
+) -> SimulatedCameras:
+    """The rig of :func:`simulate_cameras` on the trajectory of a real arm
+    (:func:`handeye.sim.simulate_arm`: its systematic kinematic errors, the same at a pose for
+    every camera); ``noise`` of the result holds the camera levels only."""
+    from handeye.sim.arms import simulate_arm
+
+    _check(cameras, missing)
+    gen = _rng(rng)
+    base = simulate_arm(
+        arm,
+        n,
+        setup=setup,
+        camera_rotation_deg=camera_rotation_deg,
+        camera_translation_mm=camera_translation_mm,
+        rng=gen,
+    )
+    noise = Noise(0.0, 0.0, camera_rotation_deg, camera_translation_mm)
+    return _with_rig(base, cameras, missing, noise, gen)
+
+
+def _check(cameras: int, missing: float) -> None:
     if cameras < 1:
         raise InputError(f"simulate_cameras needs at least 1 camera; got {cameras}")
     if not 0.0 <= missing < 1.0:
         raise InputError(f"missing: expected a probability in [0, 1), got {missing}")
-    gen = _rng(rng)
-    noise = Noise.typical() if noise is None else noise
-    base = simulate(n, setup=setup, noise=noise, rng=gen, spread_deg=spread_deg)
-    rig = draw_camera_rig(cameras, setup, gen)
+
+
+def _with_rig(
+    base: Any, cameras: int, missing: float, noise: Noise, gen: np.random.Generator
+) -> SimulatedCameras:
+    """Cameras 1.. rigid to the camera of ``base`` (a one-camera set with ``X``, ``Y``,
+    ``T_base_gripper``, ``T_cam_target`` and their ``true_*``), with noise and missing views."""
+    n = len(base.T_base_gripper)
+    rig = draw_camera_rig(cameras, base.setup, gen)
     true_C = transform_inverse(rig)[:, None] @ base.true_T_cam_target[None]  # (k, n, 4, 4)
     C = np.concatenate(
         [
@@ -112,10 +157,10 @@ def simulate_cameras(
         if seen[c].sum() < 3:
             seen[c, gen.choice(n, size=3, replace=False)] = True
     C[~seen] = np.nan
-    if setup == "eye-in-hand":
+    if base.setup == "eye-in-hand":
         X, Y = base.X @ rig, np.broadcast_to(base.Y, rig.shape).copy()
     else:
         X, Y = np.broadcast_to(base.X, rig.shape).copy(), base.Y @ rig
     return SimulatedCameras(
-        setup, X, Y, rig, base.T_base_gripper, C, seen, base.true_T_base_gripper, noise
+        base.setup, X, Y, rig, base.T_base_gripper, C, seen, base.true_T_base_gripper, noise
     )
