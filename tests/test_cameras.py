@@ -192,3 +192,24 @@ def test_a_row_of_nan_is_a_missing_view(tmp_path: Path) -> None:
     path.write_text("x,y,z,qw,qx,qy,qz\nnan,nan,nan,nan,nan,nan,nan\n")
     with pytest.raises(handeye.InputError, match="every pose is missing"):
         io.read_poses(path, missing=True)
+
+
+def test_a_camera_whose_motions_are_degenerate_is_named() -> None:
+    """Every robot rotation about one axis: X is not determined, and the error says which
+    camera."""
+    rng = np.random.default_rng(3)
+    angles = rng.uniform(-1.5, 1.5, 10)
+    R = matrix_from_rotvec(np.outer(angles, [0, 0, 1.0]))
+    t = np.column_stack([rng.uniform(0.3, 0.7, 10), rng.uniform(-0.3, 0.3, 10), np.full(10, 0.4)])
+    G = transform_from(R, t)
+    d = simulate_cameras(10, 2, rng=3)
+    C = [transform_inverse(d.X[c]) @ transform_inverse(G) @ d.Y[c] for c in range(2)]
+    C = [retract_all(T, 1e-3, rng) for T in C]
+    with pytest.raises(handeye.DegenerateMotionError, match="camera camera0: its motions"):
+        handeye.calibrate_cameras(G, C)
+    with pytest.raises(handeye.InputError, match=r"camera 1 \(camera1\): expected poses of shape"):
+        handeye.calibrate_cameras(G, [C[0], C[1][:, :3]])
+
+
+def retract_all(T: np.ndarray, sigma: float, rng: np.random.Generator) -> np.ndarray:
+    return np.stack([retract(Ti, sigma * rng.normal(size=6)) for Ti in T])

@@ -40,7 +40,7 @@ from numpy.typing import NDArray
 
 from handeye.calibration import calibrate
 from handeye.diagnostics.quality import pose_residuals
-from handeye.errors import InputError
+from handeye.errors import DegenerateMotionError, InputError
 from handeye.estimation.cameras import Observations, RigFit, Shared, fit_camera_rig
 from handeye.estimation.model import NoiseModel, check_loss
 from handeye.geometry import skew, transform_inverse
@@ -195,8 +195,24 @@ def _shared(setup: str, shared_target: bool) -> Shared:
 def _alone(
     G: Array, C: Array, seen: NDArray[np.bool_], setup: str, frames: Frames, noise: Any, opts: Any
 ) -> tuple[Calibration, NDArray[np.bool_]]:
-    """One camera calibrated alone on its seen poses, and the robot poses it keeps (n,)."""
-    cal = calibrate(G[seen], C[seen], setup=setup, frames=frames, noise=noise, **opts)
+    """One camera calibrated alone on its seen poses, and the robot poses it keeps (n,); an
+    input or degenerate-motion error names the camera."""
+    try:
+        cal = calibrate(G[seen], C[seen], setup=setup, frames=frames, noise=noise, **opts)
+    except InputError as exc:
+        raise InputError(f"camera {frames.camera}: {exc}") from exc
+    except DegenerateMotionError as exc:
+        raise DegenerateMotionError(
+            f"camera {frames.camera}: {exc}", unobservable=exc.unobservable, axis=exc.axis
+        ) from exc
+    obs = cal.observability
+    if obs is not None and obs.rank_deficiency > 0:
+        raise DegenerateMotionError(
+            f"camera {frames.camera}: its motions do not determine "
+            f"{', '.join(obs.unobservable)}; the joint calibration needs every camera's "
+            "transforms determined (add poses that rotate about another axis)",
+            unobservable=list(obs.unobservable),
+        )
     used = np.zeros(len(G), dtype=bool)
     used[np.flatnonzero(seen)[cal.inliers]] = True
     return cal, used
