@@ -145,3 +145,23 @@ def parse(spec: str):  # type: ignore[no-untyped-def]
     from handeye.vision.boards import parse_board
 
     return parse_board(spec)
+
+
+def test_one_camera_is_the_one_camera_calibration(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """One --camera: no ``cameras`` key, and X, Y exactly those of ``handeye.calibrate``."""
+    import handeye
+    from handeye import io
+
+    assert run(capsys, "simulate", "-o", tmp_path, "--poses", 12)[0] == 0
+    code, out, err = run(
+        capsys, "calibrate", "--robot", tmp_path / "robot.csv", "--camera", tmp_path / "camera.csv",
+        "--json",
+    )  # fmt: skip
+    assert code == 0, err
+    d = json.loads(out)
+    G, C = (io.read_poses(tmp_path / f"{n}.csv").poses for n in ("robot", "camera"))
+    expected = handeye.calibrate(G, C).to_dict()
+    assert "cameras" not in d and d["X"] == expected["X"] and d["Y"] == expected["Y"]
+    assert set(d) == {*expected, "inputs", "covariance"}
