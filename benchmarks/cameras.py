@@ -130,7 +130,10 @@ def run_set(
             camera_translation_mm=levels[3], rng=seed, missing=missing,
         )  # fmt: skip
     start = time.perf_counter()
-    r = handeye.calibrate_cameras(d.T_base_gripper, list(d.T_cam_target), setup=setup)
+    try:
+        r = handeye.calibrate_cameras(d.T_base_gripper, list(d.T_cam_target), setup=setup)
+    except handeye.HandEyeError as exc:  # counted and named in the output, not a crash
+        return {"failed": f"seed {seed}: {type(exc).__name__}: {str(exc)[:200]}"}
     seconds = time.perf_counter() - start
     own = "X" if setup == "eye-in-hand" else "Y"
     cams = []
@@ -243,9 +246,11 @@ def main() -> int:
     start = time.perf_counter()
     if args.processes > 1:
         with Pool(args.processes) as pool:
-            results = {cell: pool.map(run_set, tasks[cell]) for cell in cells}
+            everything = {cell: pool.map(run_set, tasks[cell]) for cell in cells}
     else:
-        results = {cell: [run_set(t) for t in tasks[cell]] for cell in cells}
+        everything = {cell: [run_set(t) for t in tasks[cell]] for cell in cells}
+    results = {cell: [r for r in everything[cell] if "failed" not in r] for cell in cells}
+    failures = [(cell, r["failed"]) for cell in cells for r in everything[cell] if "failed" in r]
     print(
         f"## Several cameras: {args.sets} sets per row, {args.poses} poses, "
         f"{100 * args.missing:.0f}% views missing, noise {args.noise} (robot deg, mm, camera "
@@ -268,6 +273,9 @@ def main() -> int:
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for cell in cells:
         print("\n".join(coverage_rows(label(cell), cell[1], results[cell])))
+    print(f"\nsets that raised (left out of the tables): {len(failures)}")
+    for cell, message in failures:
+        print(f"- {label(cell)}, {cell[1]} cameras, {message}")
     seconds = [res["seconds"] for cell in cells for res in results[cell]]
     print(
         f"\ncalibrate_cameras: median {np.median(seconds):.2f} s per set; "

@@ -40,7 +40,7 @@ from numpy.typing import NDArray
 
 from handeye.calibration import calibrate
 from handeye.diagnostics.quality import pose_residuals
-from handeye.errors import DegenerateMotionError, InputError
+from handeye.errors import ConventionError, DegenerateMotionError, InputError
 from handeye.estimation.cameras import Observations, RigFit, Shared, fit_camera_rig
 from handeye.estimation.model import NoiseModel, check_loss
 from handeye.geometry import skew, transform_inverse
@@ -199,6 +199,8 @@ def _alone(
     input or degenerate-motion error names the camera."""
     try:
         cal = calibrate(G[seen], C[seen], setup=setup, frames=frames, noise=noise, **opts)
+    except ConventionError:  # the doctor's findings, raised as they are (they name the fix)
+        raise
     except InputError as exc:
         raise InputError(f"camera {frames.camera}: {exc}") from exc
     except DegenerateMotionError as exc:

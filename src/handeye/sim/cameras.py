@@ -5,7 +5,8 @@ robot's noise) and adds cameras rigidly attached to camera 0: a stereo head on t
 (eye-in-hand, 5-15 cm baselines) or fixed cameras beside camera 0 (eye-to-hand, 15-40 cm), each
 turned towards the point 0.45 m in front of camera 0 and rolled by up to 10 degrees. Since every
 camera is rigid to camera 0, ``T_cam_target[c] = inv(T_cam0_cam[c]) @ T_cam0_target`` in both
-setups; each camera has its own noise, and views may be missing (all NaN).
+setups; each camera has its own noise, and views may be missing (all NaN): at random, and always
+where the target is not in that camera's view (:func:`in_view`).
 :func:`simulate_cameras_on_arm` puts the rig on a real arm's trajectory (:mod:`handeye.sim.arms`).
 """
 
@@ -17,12 +18,19 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from handeye.diagnostics.doctor import FACING, VIEW_CONE
 from handeye.errors import InputError
 from handeye.geometry import matrix_from_rotvec, transform_from, transform_inverse
 from handeye.geometry.se3 import RandomLike, _rng
 from handeye.sim.trajectories import Noise, add_noise, simulate
 
-__all__ = ["SimulatedCameras", "draw_camera_rig", "simulate_cameras", "simulate_cameras_on_arm"]
+__all__ = [
+    "SimulatedCameras",
+    "draw_camera_rig",
+    "in_view",
+    "simulate_cameras",
+    "simulate_cameras_on_arm",
+]
 
 Array = NDArray[np.float64]
 
@@ -87,6 +95,7 @@ def simulate_cameras(
         Number of cameras (at least 1).
     missing:
         Probability that a camera did not see the target at a pose (its pose is then all NaN);
+        views where the target is out of a camera's view (:func:`in_view`) are missing too;
         every camera keeps at least 3 views.
     """
     _check(cameras, missing)
@@ -126,6 +135,16 @@ def simulate_cameras_on_arm(
     return _with_rig(base, cameras, missing, noise, gen)
 
 
+def in_view(T_cam_target: Array) -> NDArray[np.bool_]:
+    """Which target poses (n, 4, 4) a camera sees: the target within ``VIEW_CONE`` of the
+    optical axis and facing the camera within ``FACING`` (the convention doctor's test of a
+    camera observation, :mod:`handeye.diagnostics.doctor`)."""
+    t = T_cam_target[:, :3, 3]
+    u = t / np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-300)
+    facing = np.abs(np.einsum("ni,ni->n", T_cam_target[:, :3, 2], u)) > np.cos(FACING)
+    return np.asarray((u[:, 2] > np.cos(VIEW_CONE)) & facing, dtype=bool)
+
+
 def _check(cameras: int, missing: float) -> None:
     if cameras < 1:
         raise InputError(f"simulate_cameras needs at least 1 camera; got {cameras}")
@@ -152,10 +171,12 @@ def _with_rig(
             ),
         ]
     )
-    seen = gen.uniform(size=(cameras, n)) >= missing
+    visible = np.stack([in_view(T) for T in true_C])
+    seen = visible & (gen.uniform(size=(cameras, n)) >= missing)
     for c in range(cameras):
-        if seen[c].sum() < 3:
-            seen[c, gen.choice(n, size=3, replace=False)] = True
+        if seen[c].sum() < 3:  # at least 3 views, visible ones first
+            order = np.argsort(~visible[c] + gen.uniform(size=n) * 0.5, kind="stable")
+            seen[c, order[:3]] = True
     C[~seen] = np.nan
     if base.setup == "eye-in-hand":
         X, Y = base.X @ rig, np.broadcast_to(base.Y, rig.shape).copy()
