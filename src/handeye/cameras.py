@@ -47,7 +47,7 @@ from handeye.geometry import skew, transform_inverse
 from handeye.poses import check_setup
 from handeye.records import NoiseLevels, Refinement, jsonable
 from handeye.result import Calibration, Frames, _transform_dict
-from handeye.validation import check_transforms
+from handeye.validation import REPAIR_ATOL, check_transforms, nearest_rotations
 
 __all__ = ["MultiCameraCalibration", "calibrate_cameras", "relative_covariance"]
 
@@ -165,7 +165,7 @@ def relative_covariance(A: Array, B: Array, cov_AA: Array, cov_AB: Array, cov_BB
 def _camera_poses(T: npt.ArrayLike, n: int, c: int, name: str) -> tuple[Array, NDArray[np.bool_]]:
     """Camera c's poses (n, 4, 4) with the seen ones checked, and which were seen (a pose of
     all NaN is a missing view; InputError naming the camera and the pose otherwise)."""
-    arr = np.asarray(T, dtype=np.float64)
+    arr = np.array(T, dtype=np.float64)
     if arr.ndim != 3 or arr.shape[1:] != (4, 4):
         raise InputError(f"camera {c} ({name}): expected poses of shape (n, 4, 4), got {arr.shape}")
     if len(arr) != n:
@@ -182,7 +182,9 @@ def _camera_poses(T: npt.ArrayLike, n: int, c: int, name: str) -> tuple[Array, N
     seen = np.asarray(~nan.all(axis=1), dtype=bool)
     if seen.sum() < 3:
         raise InputError(f"camera {c} ({name}): saw {int(seen.sum())} poses; at least 3 needed")
-    check_transforms(arr[seen], f"camera {c} ({name}) T_cam_target")
+    label = f"camera {c} ({name}) T_cam_target"
+    check_transforms(arr[seen], label, rotation_atol=REPAIR_ATOL)
+    arr[seen] = nearest_rotations(arr[seen], label)[0]  # printed rotations, as calibrate does
     return arr, seen
 
 
@@ -272,7 +274,8 @@ def calibrate_cameras(
     """
     checked_setup = check_setup(setup)
     checked_loss = check_loss(loss)
-    G = check_transforms(T_base_gripper, "T_base_gripper")
+    G = check_transforms(T_base_gripper, "T_base_gripper", rotation_atol=REPAIR_ATOL)
+    G = nearest_rotations(G, "T_base_gripper")[0]
     k = len(T_cam_targets)
     if k < 2:
         raise InputError(f"calibrate_cameras needs at least 2 cameras, got {k} (one: calibrate)")
