@@ -34,8 +34,11 @@ def test_simulate_then_calibrate_two_cameras(
         capsys, "calibrate", "--robot", tmp_path / "robot.csv", "--setup", setup,
         "--camera", tmp_path / "camera0.csv", "--camera", tmp_path / "camera1.csv",
         "--frames", "base_link,tool0,left,right,board", "-o", result,
+        "--report", tmp_path / "rig.html",
     )  # fmt: skip
     assert code == 0, err
+    page = (tmp_path / "rig.html").read_text()
+    assert "2 cameras, calibrated jointly (the cards: left)" in page and "<td>right</td>" in page
     assert "2 cameras (joint" in out and "right:" in out
     d = json.loads(result.read_text())
     assert [c["name"] for c in d["cameras"]] == ["left", "right"]

@@ -105,6 +105,16 @@ class MultiCameraCalibration:
         """Camera 0's calibration: what the report and the exports show as the main result."""
         return self.cameras[0]
 
+    @property
+    def final_fit(self) -> Refinement | None:
+        """The joint fit (as camera 0's; :class:`~handeye.result.CalibrationResult`)."""
+        return self.cameras[0].refinement
+
+    @property
+    def corner_refinement(self) -> None:
+        """None: the joint fit is on poses (:class:`~handeye.result.CalibrationResult`)."""
+        return None
+
     def to_dict(self) -> dict[str, Any]:
         """Camera 0's JSON result (old readers see one camera) plus ``cameras``: per camera its
         ``name``, ``X``, ``Y``, ``T_cam0_cam`` (the shape of ``X``), ``n_poses`` used,
@@ -136,16 +146,21 @@ class MultiCameraCalibration:
         return out
 
     def __str__(self) -> str:
-        lines = [f"handeye calibration of {len(self.names)} cameras ({self.setup}, joint)"]
+        """Camera 0's summary, then a line per camera: poses used, ``T_cam0_cam`` and its
+        1-sigma."""
+        lines = [
+            str(self.cameras[0]),
+            f"  {len(self.names)} cameras (joint; T_{self.names[0]}_cam, 1 sigma):",
+        ]
         for c, name in enumerate(self.names):
             t = 1e3 * self.T_cam0_cam[c][:3, 3]
             sd = np.sqrt(np.clip(np.diag(self.covariance_cam0_cam[c]), 0.0, None))
             lines.append(
-                f"  {name}: {int(self.used[c].sum())} poses, T_{self.names[0]}_{name}.t = "
-                f"[{t[0]:.2f}, {t[1]:.2f}, {t[2]:.2f}] mm "
-                f"(1 sigma [{', '.join(f'{v:.2f}' for v in 1e3 * sd[3:])}] mm)"
+                f"    {name}: {int(self.used[c].sum())} poses, t = [{t[0]:.2f}, {t[1]:.2f}, "
+                f"{t[2]:.2f}] mm, 1 sigma [{', '.join(f'{v:.2f}' for v in 1e3 * sd[3:])}] mm, "
+                f"[{', '.join(f'{v:.3f}' for v in np.degrees(sd[:3]))}] deg"
             )
-        return "\n".join([*lines, *("  " + s for s in str(self.cameras[0]).splitlines())])
+        return "\n".join(lines)
 
 
 def relative_covariance(A: Array, B: Array, cov_AA: Array, cov_AB: Array, cov_BB: Array) -> Array:

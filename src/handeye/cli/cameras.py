@@ -221,18 +221,4 @@ def run_cameras(args: argparse.Namespace, exports: Any, noise: Any, k: int) -> i
     out = result.to_dict()
     out["inputs"] = inputs
     out.update(covariance_dict(result.calibration))
-    return deliver(args, out, result.calibration, exports, more=lambda _: print(_table(result)))
-
-
-def _table(result: Any) -> str:
-    """The cameras, one line each: poses used, ``T_cam0_cam`` and its 1-sigma."""
-    lines = [f"  {len(result.names)} cameras (joint; T_{result.names[0]}_cam, 1 sigma):"]
-    for c, name in enumerate(result.names):
-        t = 1e3 * result.T_cam0_cam[c][:3, 3]
-        sd = np.sqrt(np.clip(np.diag(result.covariance_cam0_cam[c]), 0.0, None))
-        lines.append(
-            f"    {name}: {int(result.used[c].sum())} poses, t = [{t[0]:.2f}, {t[1]:.2f}, "
-            f"{t[2]:.2f}] mm, 1 sigma [{', '.join(f'{v:.2f}' for v in 1e3 * sd[3:])}] mm, "
-            f"[{', '.join(f'{v:.3f}' for v in np.degrees(sd[:3]))}] deg"
-        )
-    return "\n".join(lines)
+    return deliver(args, out, result, exports)

@@ -68,8 +68,28 @@ def _transforms(cal: Calibration, result: dict[str, Any]) -> str:
   <div class="pair">
     {transform_card("X", result["X"], role_x, reason)}
     {transform_card("Y", result["Y"], role_y, reason)}
-  </div>
+  </div>{_cameras(result.get("cameras"))}
 </section>"""
+
+
+def _cameras(cameras: list[dict[str, Any]] | None) -> str:
+    """Several cameras on one robot: a row per camera, its poses and ``T_cam0_cam`` (mm, 1
+    sigma); the cards above are camera 0's."""
+    if not cameras:
+        return ""
+    rows = "".join(
+        f"<tr><td>{esc(c['name'])}</td><td>{c['n_poses']}</td><td>"
+        + ", ".join(f"{1e3 * v:.2f}" for v in c["T_cam0_cam"]["translation_m"])
+        + "</td><td>"
+        + ", ".join(f"{v:.2f}" for v in c["T_cam0_cam"]["std_translation_mm"] or [])
+        + "</td></tr>"
+        for c in cameras
+    )
+    return (
+        f"<h3>{len(cameras)} cameras, calibrated jointly (the cards: {esc(cameras[0]['name'])})"
+        "</h3><table><tr><th>camera</th><th>poses</th><th>T_cam0_cam translation (mm)</th>"
+        f"<th>1 sigma (mm)</th></tr>{rows}</table>"
+    )
 
 
 def _item(i: Item, anchor: bool) -> str:
