@@ -219,8 +219,8 @@ K_8_NUMBERS = ("K:", "  rows: 3", "  cols: 3", "  data: [1, 0, 0, 0, 1, 0, 0, 1]
         ),
         (
             "a.yaml",
-            as_yaml(*SIZE_YAML, K_YAML, "D: [0, 0, 0, 0]", "distortion_model: equidistant"),
-            "a.yaml: field 'distortion_model' is 'equidistant'; fisheye models are not",
+            as_yaml(*SIZE_YAML, K_YAML, "D: [0, 0, 0, 0, 0]", "distortion_model: equidistant"),
+            "a.yaml: field 'dist' of model 'equidistant' needs 4 coefficients, got 5",
         ),
         (
             "a.yaml",
@@ -291,7 +291,8 @@ def test_calibrate_recovers_synthetic_camera() -> None:
 def test_auto_model_follows_the_held_out_error(dist: list[float], model: str) -> None:
     dets = synthetic_views(dist)
     held_out = compare_models(dets, "chessboard:9x6:0.03")
-    assert set(held_out) == {"plumb_bob", "rational"}
+    assert set(held_out) == {"plumb_bob", "rational", "equidistant"}
+    assert held_out["equidistant"] > held_out[model]  # a normal lens keeps the pinhole
     intr = calibrate_intrinsics(dets, "chessboard:9x6:0.03", model="auto")
     assert intr.model == model, held_out
     assert len(intr.dist) == {"plumb_bob": 5, "rational": 8}[model]
@@ -315,7 +316,7 @@ def test_calibrate_input_errors() -> None:
         calibrate_intrinsics(dets, "chessboard:9x6:0.02")
     with pytest.raises(InputError, match="has no corner counts; pass the resolved board"):
         calibrate_intrinsics(dets, "chessboard:auto:0.03")
-    with pytest.raises(InputError, match="model must be 'auto', 'plumb_bob' or 'rational'"):
+    with pytest.raises(InputError, match="model must be 'auto', 'plumb_bob', 'rational' or 'equidistant'"):
         calibrate_intrinsics(dets, "chessboard:9x6:0.03", model="tilted")
 
 

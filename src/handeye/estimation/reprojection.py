@@ -127,13 +127,15 @@ def chain_reprojection(
     Y: Array,
     *,
     setup: str,
+    model: str = "plumb_bob",
 ) -> tuple[Array, Array]:
-    """Corner errors through the robot chain: the corners projected with ``T_cam_target``
-    predicted from ``T_base_gripper`` (measured), X and Y. Returns the per-corner error vectors
-    (m, 2) in pixels and the per-pose RMS of the error lengths (n,), as OpenCV reports
-    reprojection errors (NaN for a pose without corners)."""
+    """Corner errors through the robot chain: the corners projected (camera ``model``, see
+    :mod:`handeye.geometry.camera`) with ``T_cam_target`` predicted from ``T_base_gripper``
+    (measured), X and Y. Returns the per-corner error vectors (m, 2) in pixels and the per-pose
+    RMS of the error lengths (n,), as OpenCV reports reprojection errors (NaN for a pose without
+    corners)."""
     P = chain_prediction(T_base_gripper, X, Y, setup)
-    uv = _project(P, corners, K, dist)[0]
+    uv = _project(P, corners, K, dist, model)[0]
     err = corners.image_points - uv
     n = len(T_base_gripper)
     count = np.bincount(corners.image, minlength=n)
@@ -144,12 +146,12 @@ def chain_reprojection(
 
 
 def _project(
-    P: Array, corners: Corners, K: npt.ArrayLike, dist: npt.ArrayLike
+    P: Array, corners: Corners, K: npt.ArrayLike, dist: npt.ArrayLike, model: str
 ) -> tuple[Array, Array, Array, Array]:
     """Pixels, d(pixels)/d(point), d(pixels)/d(intrinsics) and the camera-frame points."""
     R = P[corners.image, :3, :3]
     p = np.einsum("mij,mj->mi", R, corners.object_points) + P[corners.image, :3, 3]
-    uv, Jp, Ji = project_with_jacobians(p, K, dist)
+    uv, Jp, Ji = project_with_jacobians(p, K, dist, model)
     return uv, Jp, Ji, p
 
 
@@ -183,6 +185,8 @@ class ReprojectionFit:
         whether it was estimated (its variance is then the last entry of ``covariance``).
     problem, solution:
         The engine problem and its optimum (for :func:`leave_one_image_out`).
+    model:
+        The camera model of ``K``, ``dist`` (:mod:`handeye.geometry.camera`).
     """
 
     X: Array
@@ -206,6 +210,7 @@ class ReprojectionFit:
     scale_estimated: bool = False
     problem: CornerProblem | None = field(default=None, repr=False)
     solution: Solution | None = field(default=None, repr=False)
+    model: str = "plumb_bob"
 
     @property
     def scale_std(self) -> float | None:
@@ -223,7 +228,9 @@ class CornerProblem:
     the camera's translations times ``s``); local blocks the true gripper poses when the robot
     is adjusted, with the robot measurements as priors; one row of 2 whitened pixels per corner.
     The noise levels ``sigma`` (pixels, robot rotation, robot translation) whiten the residuals
-    and are re-estimated by variance components when asked (:meth:`update_noise`)."""
+    and are re-estimated by variance components when asked (:meth:`update_noise`). ``model`` is
+    the camera model (:mod:`handeye.geometry.camera`): with ``"equidistant"`` the intrinsic block
+    is ``(fx, fy, cx, cy, k1..k4)``."""
 
     def __init__(
         self,
@@ -237,8 +244,9 @@ class CornerProblem:
         sigma: Array,
         estimate: tuple[bool, bool],
         estimate_scale: bool = False,
+        model: str = "plumb_bob",
     ) -> None:
-        self.Gt, self.corners, self.setup = Gt, corners, setup
+        self.Gt, self.corners, self.setup, self.model = Gt, corners, setup, model
         self.adjust_robot, self.loss, self.sigma = adjust_robot, loss, sigma
         self.estimate_pixels, self.estimate_robot = estimate
         self.theta = theta  # the intrinsics (the start when refined)
@@ -271,7 +279,7 @@ class CornerProblem:
         """Whitened corner rows (m, 2), robot priors (n, 6) when adjusted, and the robot rotation
         residuals (n, 3) as ``extra``."""
         P, K, dist, corners = self._camera(state)
-        uv = _project(P, corners, K, dist)[0]
+        uv = _project(P, corners, K, dist, self.model)[0]
         rc = (corners.image_points - uv) / self.sigma[0]
         G, sig = state.local, self.sigma
         rot = rotvec_from_matrix(np.swapaxes(G[:, :3, :3], -1, -2) @ self.Gt[:, :3, :3])
@@ -282,7 +290,7 @@ class CornerProblem:
         """Whitened corner Jacobians, global (m, 2, g) and local (m, 2, 6), and the robot's."""
         P, K, dist, corners = self._camera(state)
         X, Y = state.globals[0], state.globals[1]
-        _, Jp, Ji, _ = _project(P, corners, K, dist)
+        _, Jp, Ji, _ = _project(P, corners, K, dist, self.model)
         d = chain_derivatives(state.local, X, Y, self.setup)
         img, sig = corners.image, self.sigma
         # dp = -R_P [o]x rho + dt  (the rotation of P perturbed on the right)
@@ -373,6 +381,7 @@ def refine_reprojection(
     max_iterations: int = 50,
     tolerance: float = 1e-10,
     warm: ReprojectionFit | None = None,
+    model: str = "plumb_bob",
 ) -> ReprojectionFit:
     """Refine X and Y (and the intrinsics) on the corners' reprojection error through the chain.
 
@@ -407,6 +416,9 @@ def refine_reprojection(
     warm:
         A fit of the same data (another model) to start from: its X, Y, intrinsics, scale, true
         gripper poses (when the robot is adjusted) and noise levels replace the starting values.
+    model:
+        The camera model of ``K``, ``dist`` (``"equidistant"`` or a pinhole model, see
+        :mod:`handeye.geometry.camera`).
     """
     robust = RobustLoss(loss, loss_scale, 12.0)  # the pose's threshold, k^2 = 12 scale^2
     if len(corners) == 0:
@@ -434,6 +446,7 @@ def refine_reprojection(
         sigma,
         (pixel_sigma is None, robot_noise == "estimated"),
         estimate_scale,
+        model,
     )
     X = np.array(X0 if warm is None else warm.X, dtype=np.float64)
     Y = np.array(Y0 if warm is None else warm.Y, dtype=np.float64)
@@ -462,7 +475,7 @@ def _result(
     """The fit record at the engine's optimum (the chain error with the measured robot poses)."""
     X, Y, K_fit, dist_fit, scale = problem.values(sol.state)
     err, per_image = chain_reprojection(
-        Gt, scaled(corners, scale), K_fit, dist_fit, X, Y, setup=setup
+        Gt, scaled(corners, scale), K_fit, dist_fit, X, Y, setup=setup, model=problem.model
     )
     estimated = problem.estimate_pixels or problem.estimate_robot
     sig = problem.sigma
@@ -488,6 +501,7 @@ def _result(
         scale_estimated=problem.estimate_scale,
         problem=problem,
         solution=sol,
+        model=problem.model,
     )
 
 
@@ -499,11 +513,15 @@ def scaled(corners: Corners, scale: float) -> Corners:
 
 
 def pose_reprojection(
-    T_cam_target: Array, corners: Corners, K: npt.ArrayLike, dist: npt.ArrayLike
+    T_cam_target: Array,
+    corners: Corners,
+    K: npt.ArrayLike,
+    dist: npt.ArrayLike,
+    model: str = "plumb_bob",
 ) -> Array:
     """Corner errors (m, 2) in pixels under each image's own pose ``T_cam_target`` (n, 4, 4)
     (PnP's), the measure the chain's errors are held against."""
-    return corners.image_points - _project(np.asarray(T_cam_target), corners, K, dist)[0]
+    return corners.image_points - _project(np.asarray(T_cam_target), corners, K, dist, model)[0]
 
 
 @dataclass(frozen=True)
@@ -553,6 +571,7 @@ def leave_one_image_out(fit: ReprojectionFit, *, exact: bool = False) -> HeldOut
         problem.sigma.copy(),
         (False, False),
         problem.estimate_scale,
+        problem.model,
     )
     state = State(sol.state.globals, problem.Gt)
     ev = measured.evaluate(state)
@@ -594,6 +613,7 @@ def _refit_without(problem: CornerProblem, sol: Solution, v: int) -> tuple[Array
         problem.sigma.copy(),
         (problem.estimate_pixels, problem.estimate_robot),
         problem.estimate_scale,
+        problem.model,
     )
     start = State(sol.state.globals, sol.state.local[keep])
     out = least_squares(sub, start, max_iterations=20, tolerance=1e-10, step_tolerance=1e-9)
@@ -603,7 +623,14 @@ def _refit_without(problem: CornerProblem, sol: Solution, v: int) -> tuple[Array
         np.zeros(int(np.sum(~rows)), dtype=np.int64), c.object_points[~rows], c.image_points[~rows]
     )
     err, _ = chain_reprojection(
-        problem.Gt[v : v + 1], scaled(one, scale), K, dist, X, Y, setup=problem.setup
+        problem.Gt[v : v + 1],
+        scaled(one, scale),
+        K,
+        dist,
+        X,
+        Y,
+        setup=problem.setup,
+        model=problem.model,
     )
     return step, float(np.sum(err * err))
 

@@ -126,7 +126,8 @@ def _caption(image: dict[str, Any], embedded: bool) -> str:
 
 
 def intrinsics_table(intrinsics: dict[str, Any]) -> str:
-    """The pinhole model: focal lengths, principal point, distortion, image size."""
+    """The camera model (pinhole or equidistant fisheye): focal lengths, principal point,
+    distortion, image size."""
     K = np.asarray(intrinsics["K"], dtype=np.float64)
     rows = [
         ("focal length fx, fy (px)", numbers([K[0, 0], K[1, 1]], 2)),
@@ -136,7 +137,12 @@ def intrinsics_table(intrinsics: dict[str, Any]) -> str:
         rows.append(("skew (px)", number(K[0, 1], 4)))
     dist = intrinsics.get("dist")
     if dist is not None:
-        rows.append(("distortion (OpenCV: k1, k2, p1, p2, k3, ...)", numbers(dist, 5)))
+        label = (
+            "distortion (equidistant, cv2.fisheye: k1, k2, k3, k4)"
+            if intrinsics.get("model") == "equidistant"
+            else "distortion (OpenCV: k1, k2, p1, p2, k3, ...)"
+        )
+        rows.append((label, numbers(dist, 5)))
     size = intrinsics.get("image_size")
     if size is not None:
         rows.append(("image size w x h (px)", f"{int(size[0])} x {int(size[1])}"))

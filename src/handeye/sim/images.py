@@ -23,6 +23,17 @@ without distortion (:func:`handeye.vision.boards.render_view`, anti-aliased) on 
 enough to hold every ``u'``, and resampled at the ``u'`` (bilinear). The true corners are
 ``cv2.projectPoints`` of the board's corners with the distortion.
 
+A fisheye view (``intrinsics.model == "equidistant"``). Each pixel's ray is its inverse of the
+equidistant model (:func:`~handeye.geometry.camera.equidistant_rays`); a virtual pinhole camera
+at the same centre, turned to look at the board's centre, renders the board without distortion
+at a focal length that resolves it at least as finely as the fisheye does there
+(``f_v = f_x max(d theta_d/d theta, theta_d / sin theta)`` over the board), and the fisheye image
+samples that rendering where its rays meet the virtual image plane (bilinear). Rays up to 180
+degrees from the axis and beyond are fine (lenses of 190 degrees). With ``off_axis_deg``,
+:func:`render_image_set` turns each view about the camera's centre so that the board's centre is
+at an angle drawn in that range from the optical axis (the board near the image edge), moving the
+robot poses to match (X and Y unchanged).
+
 Degradations, in order: lighting ``I <- o + g (1 - a r) I`` (gain ``g``, offset ``o`` and a
 linear fall-off ``a`` along a random direction, ``r`` in [0, 1] across the image, drawn per
 image), a Gaussian blur (the lens's point-spread function), additive Gaussian sensor noise, and
@@ -35,7 +46,7 @@ import functools
 import json
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -43,10 +54,10 @@ import numpy.typing as npt
 from numpy.typing import NDArray
 
 from handeye.errors import InputError
-from handeye.geometry import matrix_from_rotvec, transform_from
-from handeye.geometry.camera import project
+from handeye.geometry import matrix_from_rotvec, transform_from, transform_inverse
+from handeye.geometry.camera import EQUIDISTANT, equidistant_rays, project
 from handeye.geometry.se3 import RandomLike, _rng
-from handeye.sim.trajectories import Noise, simulate
+from handeye.sim.trajectories import Noise, SimulatedData, simulate
 from handeye.vision.boards import (
     AprilGrid,
     Board,
@@ -64,6 +75,7 @@ __all__ = [
     "ImageNoise",
     "RenderedSet",
     "board_frame",
+    "fisheye_camera",
     "render_camera_view",
     "render_image_set",
 ]
@@ -77,6 +89,26 @@ CAMERA = Intrinsics(
     dist=np.array([-0.21, 0.09, 4e-4, -3e-4, -0.015]),
     image_size=(1024, 768),
 )
+
+
+#: The equidistant coefficients of :func:`fisheye_camera` (a mild lens, monotonic beyond 100 deg).
+FISHEYE_DIST = (0.03, -0.01, 0.002, -0.0003)
+
+
+def fisheye_camera(
+    fov_deg: float = 180.0,
+    image_size: tuple[int, int] = (1024, 768),
+    dist: tuple[float, float, float, float] = FISHEYE_DIST,
+) -> Intrinsics:
+    """An equidistant camera of horizontal field of view ``fov_deg`` across the image width:
+    ``f_x theta_d(fov/2) = w/2``, square pixels, the principal point a little off centre."""
+    w, h = image_size
+    th = math.radians(fov_deg) / 2.0
+    k1, k2, k3, k4 = dist
+    td = th * (1 + k1 * th**2 + k2 * th**4 + k3 * th**6 + k4 * th**8)
+    f = (w / 2.0) / td
+    K = np.array([[f, 0.0, (w - 1) / 2.0 + 3.3], [0.0, f, (h - 1) / 2.0 - 2.1], [0.0, 0.0, 1.0]])
+    return Intrinsics(K, np.array(dist, dtype=np.float64), (w, h), EQUIDISTANT)
 
 
 @dataclass(frozen=True)
@@ -176,12 +208,67 @@ def _undistorted_positions(
     return und[..., 0].astype(np.float32), und[..., 1].astype(np.float32)
 
 
+@functools.lru_cache(maxsize=4)
+def _fisheye_rays(K: tuple[float, ...], dist: tuple[float, ...], size: tuple[int, int]) -> Array:
+    """Unit rays (h, w, 3) of every pixel centre of an equidistant camera."""
+    w, h = size
+    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+    rays = equidistant_rays(np.stack([u.ravel(), v.ravel()], -1), np.reshape(K, (3, 3)), dist)
+    return rays.reshape(h, w, 3)
+
+
+def _looking_at(d: Array) -> Array:
+    """A rotation ``R_v_cam`` whose z axis (third row) is the unit direction ``d``."""
+    hint = np.array([0.0, 1.0, 0.0]) if abs(d[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    x = np.cross(hint, d)
+    x /= np.linalg.norm(x)
+    return np.stack([x, np.cross(d, x), d])
+
+
+def _fisheye_view(
+    board: Board, intrinsics: Intrinsics, T_cam_target: Array, supersample: int, background: int
+) -> NDArray[np.float32]:
+    """The board through the equidistant camera (module docstring), float32 grey levels."""
+    cv2 = require_opencv()
+    K, dist = intrinsics.K, intrinsics.dist
+    pts = np.concatenate([board.object_points, _outline(board)])
+    p = pts @ T_cam_target[:3, :3].T + T_cam_target[:3, 3]
+    R = _looking_at(p.mean(axis=0) / np.linalg.norm(p.mean(axis=0)))
+    pv = p @ R.T
+    if np.any(pv[:, 2] <= 1e-6):
+        raise InputError("the board spans more than a half space around the camera: not rendered")
+    th = np.arctan2(np.hypot(p[:, 0], p[:, 1]), p[:, 2])
+    t2 = th * th
+    k1, k2, k3, k4 = dist
+    td = th * (1 + t2 * (k1 + t2 * (k2 + t2 * (k3 + t2 * k4))))
+    dtd = 1 + t2 * (3 * k1 + t2 * (5 * k2 + t2 * (7 * k3 + t2 * 9 * k4)))
+    ratio = np.where(th > 1e-6, td / np.maximum(np.sin(th), 1e-12), 1.0)
+    f_v = float(max(K[0, 0], K[1, 1]) * np.max(np.maximum(dtd, ratio)))
+    xy = pv[:, :2] / pv[:, 2:]
+    lo, hi = xy.min(axis=0) * f_v - 4, xy.max(axis=0) * f_v + 4
+    Kv = np.array([[f_v, 0.0, -lo[0]], [0.0, f_v, -lo[1]], [0.0, 0.0, 1.0]])
+    size = (math.ceil(hi[0] - lo[0]) + 1, math.ceil(hi[1] - lo[1]) + 1)
+    Tv = T_cam_target.copy()
+    Tv[:3, :] = R @ T_cam_target[:3, :]
+    canvas = render_view(board, Kv, Tv, size, supersample, background).astype(np.float32)
+    rays = _fisheye_rays(tuple(K.ravel()), tuple(dist), intrinsics.image_size) @ R.T
+    ahead = rays[..., 2] > 1e-6
+    z = np.where(ahead, rays[..., 2], 1.0)
+    mx = np.where(ahead, f_v * rays[..., 0] / z + Kv[0, 2], -10.0).astype(np.float32)
+    my = np.where(ahead, f_v * rays[..., 1] / z + Kv[1, 2], -10.0).astype(np.float32)
+    return cv2.remap(
+        canvas, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=background
+    )
+
+
 def _distorted_view(
     board: Board, intrinsics: Intrinsics, T_cam_target: Array, supersample: int, background: int
 ) -> NDArray[np.float32]:
     """The board seen through the distorted camera, grey levels 0..255 as float32."""
     cv2 = require_opencv()
     K = intrinsics.K
+    if intrinsics.model == EQUIDISTANT:
+        return _fisheye_view(board, intrinsics, T_cam_target, supersample, background)
     if not np.any(intrinsics.dist):
         return render_view(
             board, K, T_cam_target, intrinsics.image_size, supersample, background
@@ -269,23 +356,62 @@ def _outline(board: Board, samples: int = 16) -> Array:
 def _in_view(board: Board, intrinsics: Intrinsics, T: Array, margin_px: float) -> Array:
     """(n,) whether the whole pattern of ``board`` at poses ``T`` (n, 4, 4) is inside the image,
     ``margin_px`` from its edges, and in front of the camera (within 70 degrees of the axis, where
-    the distortion model is monotonic)."""
+    the distortion model is monotonic; a fisheye: within the image, wherever the ray)."""
     pts = np.concatenate([board.object_points, _outline(board)])
     p = np.einsum("nij,kj->nki", T[:, :3, :3], pts) + T[:, None, :3, 3]
+    if intrinsics.model == EQUIDISTANT:
+        return _inside(project(p.reshape(-1, 3), intrinsics.K, intrinsics.dist, EQUIDISTANT)
+                       .reshape(len(T), -1, 2), intrinsics.image_size, margin_px)  # fmt: skip
     front = np.all(p[..., 2] > 0, axis=1)
     safe = np.where(front[:, None, None], p, np.array([0.0, 0.0, 1.0]))
     radius = np.linalg.norm(safe[..., :2], axis=-1)
     ahead = np.all(radius < np.tan(np.radians(70.0)) * safe[..., 2], axis=1)
     uv = project(safe.reshape(-1, 3), intrinsics.K, intrinsics.dist).reshape(len(T), -1, 2)
-    w, h = intrinsics.image_size
-    inside = np.all(
+    return front & ahead & _inside(uv, intrinsics.image_size, margin_px)
+
+
+def _inside(uv: Array, size: tuple[int, int], margin_px: float) -> Array:
+    """(n,) whether all the pixels ``uv`` (n, k, 2) are ``margin_px`` inside the image."""
+    w, h = size
+    return np.all(
         (uv[..., 0] >= margin_px)
         & (uv[..., 0] <= w - 1 - margin_px)
         & (uv[..., 1] >= margin_px)
         & (uv[..., 1] <= h - 1 - margin_px),
         axis=1,
     )
-    return front & ahead & inside
+
+
+def _off_axis(
+    data: SimulatedData,
+    T_cam_board: Array,
+    angles_deg: tuple[float, float],
+    gen: np.random.Generator,
+) -> tuple[SimulatedData, Array]:
+    """The stations turned about the camera's centre (module docstring): each view's board
+    centre to an angle drawn uniformly in ``angles_deg`` from the axis, at a uniform azimuth,
+    ``T_cam_board <- Q T_cam_board``; the robot poses moved to match (the measured ones keep
+    their noise: ``G_meas <- G' G^-1 G_meas``), X and Y unchanged."""
+    n = len(T_cam_board)
+    c = T_cam_board[:, :3, 3] / np.linalg.norm(T_cam_board[:, :3, 3], axis=1, keepdims=True)
+    alpha = np.radians(gen.uniform(*angles_deg, size=n))
+    phi = gen.uniform(0.0, 2 * np.pi, size=n)
+    target = np.stack(
+        [np.sin(alpha) * np.cos(phi), np.sin(alpha) * np.sin(phi), np.cos(alpha)], axis=-1
+    )
+    axis = np.cross(c, target)
+    sin = np.linalg.norm(axis, axis=1, keepdims=True)
+    angle = np.arctan2(sin[:, 0], np.sum(c * target, axis=1))
+    Q = np.broadcast_to(np.eye(4), (n, 4, 4)).copy()
+    Q[:, :3, :3] = matrix_from_rotvec(axis / np.maximum(sin, 1e-300) * angle[:, None])
+    C = Q @ data.true_T_cam_target
+    if data.setup == "eye-in-hand":  # G X C = Y
+        G = data.Y @ transform_inverse(C) @ transform_inverse(data.X)
+    else:  # G X = Y C
+        G = data.Y @ C @ transform_inverse(data.X)
+    G_meas = G @ transform_inverse(data.true_T_base_gripper) @ data.T_base_gripper
+    moved = replace(data, T_base_gripper=G_meas, true_T_base_gripper=G, true_T_cam_target=C)
+    return moved, Q @ T_cam_board
 
 
 def render_image_set(
@@ -302,6 +428,7 @@ def render_image_set(
     margin_px: float = 10.0,
     supersample: int = 3,
     pose_format: str = "csv",
+    off_axis_deg: tuple[float, float] | None = None,
 ) -> RenderedSet:
     """Render a seeded image set of ``n`` views into ``folder`` (created if needed).
 
@@ -335,6 +462,10 @@ def render_image_set(
         Anti-aliasing samples per pixel and axis.
     pose_format:
         Format of the robot pose file (``csv``, ``tum``, ``mat4``, ``json``, ``yaml``).
+    off_axis_deg:
+        ``(low, high)``: each view turned so that the board's centre is at an angle in this range
+        from the optical axis (module docstring; the board near the edge of a wide lens); None
+        (default) keeps the simulator's views.
 
     Raises
     ------
@@ -362,6 +493,8 @@ def render_image_set(
     )
     S = board_frame(board)
     T_cam_board = data.true_T_cam_target @ S
+    if off_axis_deg is not None:
+        data, T_cam_board = _off_axis(data, T_cam_board, off_axis_deg, gen)
     keep = np.flatnonzero(_in_view(board, intrinsics, T_cam_board, margin_px))[:n]
     if len(keep) < n:
         raise InputError(
@@ -384,6 +517,7 @@ def render_image_set(
         + np.repeat(T[:, :3, 3], len(board.object_points), axis=0),
         intrinsics.K,
         intrinsics.dist,
+        EQUIDISTANT if intrinsics.model == EQUIDISTANT else "pinhole",
     ).reshape(n, -1, 2)
     truth = _truth(setup, board, X, Y, intrinsics, robot_noise, image_noise, paths)
     truth.update(

@@ -1,9 +1,13 @@
-r"""Camera intrinsics: the pinhole model with OpenCV's distortion, its files, its calibration.
+r"""Camera intrinsics: the pinhole model with OpenCV's distortion or the equidistant fisheye,
+their files, their calibration.
 
 A point ``p_cam`` projects to pixels by OpenCV's model: ``(x, y) = (X/Z, Y/Z)``, distorted by
 ``dist`` (``k1 k2 p1 p2 k3`` for ``"plumb_bob"``, plus ``k4 k5 k6`` for ``"rational"``, plus
 ``s1..s4`` for ``"thin_prism"``, plus ``tau_x tau_y`` for ``"tilted"``), then
-``u ~ K (x_d, y_d, 1)``.
+``u ~ K (x_d, y_d, 1)``. The ``"equidistant"`` model is ``cv2.fisheye``'s: the angle ``theta``
+from the optical axis, ``theta_d = theta (1 + k1 theta^2 + k2 theta^4 + k3 theta^6 + k4 theta^8)``
+with ``dist = (k1, k2, k3, k4)``, is the distance of ``(x_d, y_d)`` from the axis
+(:mod:`handeye.geometry.camera`; lenses beyond 180 degrees included).
 Pixel coordinates follow OpenCV: integer values at pixel centres.
 
 Files (read by :func:`read_intrinsics`, written by :func:`write_intrinsics`):
@@ -11,16 +15,17 @@ Files (read by :func:`read_intrinsics`, written by :func:`write_intrinsics`):
 - ``"opencv"``: ``cv2.FileStorage`` YAML or XML with ``camera_matrix`` (or ``K``),
   ``distortion_coefficients`` (or ``D``), ``image_width``, ``image_height``, and optionally
   ``distortion_model`` and ``avg_reprojection_error`` (the names of OpenCV's calibration sample).
+  ``distortion_model: equidistant`` (or ``fisheye``) with 4 coefficients is the fisheye model; 4
+  coefficients without it are ``k1 k2 p1 p2`` of ``plumb_bob``.
 - ``"ros"``: ROS ``camera_info`` YAML as written by ``camera_calibration``: ``camera_matrix:
-  {rows, cols, data}``, ``distortion_model: plumb_bob`` (or ``rational_polynomial``),
+  {rows, cols, data}``, ``distortion_model: plumb_bob`` (or ``rational_polynomial``, or
+  ``equidistant`` with the 4 coefficients of ``D``),
   ``distortion_coefficients``, ``image_width``, ``image_height``, plus the identity
   ``rectification_matrix`` and ``projection_matrix = [K | 0]`` of a monocular camera. The
   reader also takes a dumped ``CameraInfo`` message (``K``/``k``, ``D``/``d``, ``width``,
   ``height``).
 - ``"json"``: the JSON contract's ``{"K": [[3x3]], "dist": [...], "image_size": [w, h]}`` plus
   ``"model"`` and ``"rms"``; a calibration result with an ``"intrinsics"`` key is read too.
-
-Fisheye (equidistant) models are not supported: undistort with ``cv2.fisheye`` first.
 """
 
 from __future__ import annotations
@@ -40,6 +45,17 @@ import numpy.typing as npt
 from numpy.typing import NDArray
 
 from handeye.errors import InputError
+from handeye.estimation.engine import (
+    Evaluation,
+    Linearization,
+    RobustLoss,
+    State,
+    VectorBlock,
+    covariance_of,
+    least_squares,
+)
+from handeye.geometry import skew
+from handeye.geometry.camera import project_with_jacobians, split_intrinsics
 from handeye.vision.boards import AutoChessboard, Board, parse_board, require_opencv
 from handeye.vision.detection import Detection
 from handeye.vision.ippe import solve_ippe
@@ -57,16 +73,36 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 Array = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 
 #: Distortion models and their number of coefficients (OpenCV's order).
-MODELS: dict[str, int] = {"plumb_bob": 5, "rational": 8, "thin_prism": 12, "tilted": 14}
-_MODEL_BY_LENGTH = {n: m for m, n in MODELS.items()}
-_ROS_NAMES = {"plumb_bob": "plumb_bob", "rational": "rational_polynomial"}
-_FROM_ROS = {"plumb_bob": "plumb_bob", "rational_polynomial": "rational"}
+MODELS: dict[str, int] = {
+    "plumb_bob": 5,
+    "rational": 8,
+    "thin_prism": 12,
+    "tilted": 14,
+    "equidistant": 4,
+}
+_MODEL_BY_LENGTH = {n: m for m, n in MODELS.items() if m != "equidistant"}
+_ROS_NAMES = {
+    "plumb_bob": "plumb_bob",
+    "rational": "rational_polynomial",
+    "equidistant": "equidistant",
+}
+_FROM_ROS = {
+    "plumb_bob": "plumb_bob",
+    "rational_polynomial": "rational",
+    "equidistant": "equidistant",
+    "fisheye": "equidistant",
+}
+_FISHEYE_NAMES = ("fx", "fy", "cx", "cy", "k1", "k2", "k3", "k4")
 _PARAM_NAMES = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6",
                 "s1", "s2", "s3", "s4", "tau_x", "tau_y")  # fmt: skip
 #: ``model="auto"`` picks ``"rational"`` only when its held-out RMS is lower by this fraction.
 RATIONAL_GAIN = 0.01
+#: ... and ``"equidistant"`` only when its held-out RMS is lower than the pinhole's by this
+#: fraction.
+FISHEYE_GAIN = 0.01
 
 
 @dataclass(frozen=True, eq=False)
@@ -127,7 +163,8 @@ class Intrinsics:
         """``{"fx": .., "fy": .., "cx": .., "cy": .., "k1": .., ...}``; empty when unknown."""
         if self.std is None:
             return {}
-        return {n: float(s) for n, s in zip(_PARAM_NAMES[: len(self.std)], self.std, strict=True)}
+        names = _FISHEYE_NAMES if self.model == "equidistant" else _PARAM_NAMES
+        return {n: float(s) for n, s in zip(names[: len(self.std)], self.std, strict=True)}
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON contract's ``intrinsics`` object (with ``model``, and ``rms`` if known)."""
@@ -232,6 +269,7 @@ def _read_json(path: Path) -> Intrinsics:
             raise InputError(f"{path}: field {key!r} missing (needs K, dist and image_size)")
     dist = np.asarray(data["dist"], dtype=object).reshape(-1)
     model = data.get("model") or _model_of(len(dist), str(path), "dist")
+    model = _FROM_ROS.get(str(model), str(model))
     rms = data.get("rms")
     return _build(path, data["K"], data["dist"], data["image_size"], str(model), rms)
 
@@ -241,7 +279,7 @@ def _build(path: Path, K: Any, dist: Any, size: Any, model: str, rms: Any) -> In
         coeffs = np.asarray(dist, dtype=np.float64).reshape(-1)
     except (TypeError, ValueError):
         raise InputError(f"{path}: field 'dist' is not a list of numbers: {dist!r}") from None
-    if len(coeffs) == 4:  # k1 k2 p1 p2: plumb_bob with k3 = 0
+    if len(coeffs) == 4 and model == "plumb_bob":  # k1 k2 p1 p2: plumb_bob with k3 = 0
         coeffs = np.append(coeffs, 0.0)
     Kc, coeffs, wh = _checked(K, coeffs, size, model, str(path))
     if rms is not None and not isinstance(rms, (int, float)):
@@ -276,16 +314,11 @@ def _read_filestorage(path: Path) -> Intrinsics:
         model = _model_of(len(dist), str(path), D_name)
         if model_node is not None:
             name = model_node.string()
-            if name in ("equidistant", "fisheye"):
-                raise InputError(
-                    f"{path}: field 'distortion_model' is {name!r}; fisheye models are not "
-                    "supported (undistort the images with cv2.fisheye first)"
-                )
             named = _FROM_ROS.get(name, name)
             if named not in MODELS:
                 raise InputError(
                     f"{path}: field 'distortion_model' {name!r} unknown; expected plumb_bob, "
-                    f"rational_polynomial or one of {', '.join(MODELS)}"
+                    f"rational_polynomial, fisheye or one of {', '.join(MODELS)}"
                 )
             model = named
         rms_node, _ = _first(fs, ("avg_reprojection_error", "rms"))
@@ -331,7 +364,8 @@ def write_intrinsics(
 
     ``format`` is ``"opencv"``, ``"ros"`` or ``"json"``; None infers it from the suffix
     (``.json``: json, ``.yaml``/``.yml``/``.xml``: opencv). OpenCV writes YAML or XML by the
-    suffix; ``"ros"`` needs ``.yaml``/``.yml`` and a ``plumb_bob`` or ``rational`` model.
+    suffix; ``"ros"`` needs ``.yaml``/``.yml`` and a ``plumb_bob``, ``rational`` or
+    ``equidistant`` model.
     """
     from handeye.io.files import atomic_write
 
@@ -391,8 +425,8 @@ def _opencv_text(intr: Intrinsics, suffix: str) -> str:
 def _ros_text(intr: Intrinsics, path: Path) -> str:
     if intr.model not in _ROS_NAMES:
         raise InputError(
-            f"{path}: ROS camera_info has no {intr.model!r} model (only plumb_bob and "
-            "rational_polynomial); write it as opencv or json"
+            f"{path}: ROS camera_info has no {intr.model!r} model (only plumb_bob, "
+            "rational_polynomial and equidistant); write it as opencv or json"
         )
 
     def seq(values: npt.ArrayLike) -> str:
@@ -455,7 +489,10 @@ def _views(
 def _calibrate(
     object_points: Sequence[Array], image_points: Sequence[Array], size: tuple[int, int], model: str
 ) -> tuple[float, Array, Array, Array, Array]:
-    """OpenCV's calibration: ``(rms, K, dist, std, per_view_rms)``."""
+    """OpenCV's calibration (the fisheye's: :func:`_calibrate_fisheye`):
+    ``(rms, K, dist, std, per_view_rms)``."""
+    if model == "equidistant":
+        return _calibrate_fisheye(object_points, image_points, size)
     cv2 = require_opencv()
     flags = cv2.CALIB_RATIONAL_MODEL if model == "rational" else 0
     criteria = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-12)
@@ -472,10 +509,78 @@ def _calibrate(
     return float(rms), K, dist.ravel()[:n], std.ravel()[: 4 + n], per_view.ravel()
 
 
+class _FisheyeBundle:
+    r"""The equidistant camera and the views' poses on the corners (an engine problem): global
+    ``(fx, fy, cx, cy, k1..k4)``, one local pose ``T_cam_target`` per view
+    (``T <- (R exp([e]), t + f)``), rows ``u_k - pi(R o_k + t)`` in pixels."""
+
+    loss = RobustLoss()
+
+    def __init__(self, view: IntArray, obj: Array, img: Array) -> None:
+        self.view, self.obj, self.img = view, obj, img
+        self.blocks = (VectorBlock(np.array([1.0] * 4 + [1e-3] * 4)),)
+
+    def _project(self, state: State) -> tuple[Array, Array, Array, Array]:
+        K, dist = split_intrinsics(state.globals[0])
+        T = state.local[self.view]
+        Ro = np.einsum("mij,mj->mi", T[:, :3, :3], self.obj)
+        uv, Jp, Ji = project_with_jacobians(Ro + T[:, :3, 3], K, dist, "equidistant")
+        return uv, Jp, Ji, T
+
+    def evaluate(self, state: State) -> Evaluation:
+        return Evaluation(self.img - self._project(state)[0])
+
+    def linearize(self, state: State, evaluation: Evaluation) -> Linearization:
+        _, Jp, Ji, T = self._project(state)
+        dpose = np.concatenate(
+            [-T[:, :3, :3] @ skew(self.obj), np.broadcast_to(np.eye(3), (len(T), 3, 3))], axis=2
+        )
+        return Linearization(-Ji, -(Jp @ dpose), self.view, int(self.view.max()) + 1)
+
+    def update_noise(
+        self, evaluation: Evaluation, linearization: Linearization, weights: Array
+    ) -> float:
+        return 0.0
+
+
+def _calibrate_fisheye(
+    object_points: Sequence[Array], image_points: Sequence[Array], size: tuple[int, int]
+) -> tuple[float, Array, Array, Array, Array]:
+    r"""The equidistant camera by maximum likelihood on the corners (Levenberg-Marquardt over the
+    8 intrinsics and every view's pose, :class:`_FisheyeBundle`), from the start
+    ``f = max(w, h) / pi``, the principal point at the centre, ``k = 0`` (``cv2.fisheye``'s)
+    and each view's IPPE pose under it (:func:`~handeye.vision.ippe.solve_ippe`, which takes
+    corners beyond 90 degrees, where ``cv2.fisheye.calibrate`` stops). The 1-sigma are those of
+    the Gauss-Newton covariance ``sigma^2 S^-1`` (the poses marginalised) with
+    ``sigma^2 = SSE / (2 m - 8 - 6 n)``. Returns ``(rms, K, dist, std, per_view_rms)``."""
+    w, h = size
+    f0 = max(w, h) / math.pi
+    theta = np.array([f0, f0, (w - 1) / 2.0, (h - 1) / 2.0, 0.0, 0.0, 0.0, 0.0])
+    K0, D0 = split_intrinsics(theta)
+    poses = np.stack(
+        [min(solve_ippe(o, u, K0, D0, "equidistant"), key=lambda c: c.rms_px).T_cam_target
+         for o, u in zip(object_points, image_points, strict=True)]
+    )  # fmt: skip
+    counts = [len(o) for o in object_points]
+    view = np.repeat(np.arange(len(counts)), counts).astype(np.int64)
+    obj = np.concatenate([np.asarray(o, dtype=np.float64).reshape(-1, 3) for o in object_points])
+    img = np.concatenate([np.asarray(u, dtype=np.float64).reshape(-1, 2) for u in image_points])
+    problem = _FisheyeBundle(view, obj, img)
+    sol = least_squares(problem, State((theta,), poses), max_iterations=200, tolerance=1e-14)
+    K, dist = split_intrinsics(sol.state.globals[0])
+    err = problem.evaluate(sol.state).rows
+    sq = np.bincount(view, weights=np.sum(err * err, axis=1))
+    m, n = len(obj), len(counts)
+    sigma2 = float(np.sum(sq)) / max(2 * m - 8 - 6 * n, 1)
+    std = np.sqrt(np.maximum(np.diag(covariance_of(sol.reduced.S)) * sigma2, 0.0))
+    rms = math.sqrt(float(np.sum(sq)) / m)
+    return rms, K, dist, std, np.sqrt(sq / np.asarray(counts))
+
+
 def compare_models(
     detections: Sequence[Detection],
     board: Board | str,
-    models: Sequence[str] = ("plumb_bob", "rational"),
+    models: Sequence[str] = ("plumb_bob", "rational", "equidistant"),
     folds: int = 5,
 ) -> dict[str, float]:
     """Held-out reprojection RMS (pixels) of each distortion model, by k-fold cross-validation.
@@ -484,7 +589,8 @@ def compare_models(
     is predicted by the intrinsics calibrated on the others: its pose alone is fitted
     (IPPE and Levenberg-Marquardt, :func:`~handeye.vision.ippe.solve_ippe`), so the error
     measures how well the model generalises to views it was not fitted to. Needs at least
-    ``folds + 2`` views.
+    ``folds + 2`` views. A model whose calibration fails on a fold (OpenCV's pinhole calibration
+    on the views of a lens beyond 180 degrees) scores infinity.
     """
     _, _, obj, img, size = _views(detections, board)
     if len(obj) < folds + 2:
@@ -501,11 +607,15 @@ def compare_models(
         for k in range(folds):
             test = [i for i in range(len(obj)) if i % folds == k]
             train = [i for i in range(len(obj)) if i % folds != k]
-            _, K, dist, _, _ = _calibrate(
-                [obj[i] for i in train], [img[i] for i in train], size, model
-            )
+            try:
+                _, K, dist, _, _ = _calibrate(
+                    [obj[i] for i in train], [img[i] for i in train], size, model
+                )
+            except (InputError, require_opencv().error, np.linalg.LinAlgError):
+                squared, count = math.inf, 1
+                break
             for i in test:
-                rms = min(c.rms_px for c in solve_ippe(obj[i], img[i], K, dist))
+                rms = min(c.rms_px for c in solve_ippe(obj[i], img[i], K, dist, model))
                 squared += rms**2 * len(obj[i])
                 count += len(obj[i])
         result[model] = math.sqrt(squared / count)
@@ -516,7 +626,8 @@ def calibrate_intrinsics(
     detections: Sequence[Detection], board: Board | str, *, model: str = "auto"
 ) -> Intrinsics:
     """Intrinsics from the found detections by ``cv2.calibrateCamera`` (Zhang's method and
-    Levenberg-Marquardt over all views).
+    Levenberg-Marquardt over all views), or for ``"equidistant"`` by maximum likelihood over
+    the intrinsics and the views' poses (:func:`_calibrate_fisheye`).
 
     Parameters
     ----------
@@ -526,10 +637,13 @@ def calibrate_intrinsics(
     board:
         The board the detections were made with (resolved, not ``chessboard:auto``).
     model:
-        ``"plumb_bob"`` (5 coefficients), ``"rational"`` (8), or ``"auto"``: ``"rational"`` only
-        when its held-out RMS (:func:`compare_models`, 5 folds) is lower than plumb_bob's by more
-        than ``RATIONAL_GAIN`` (1%); the extra coefficients otherwise fit noise and extrapolate
-        badly towards the image corners. With fewer than 7 views, ``"auto"`` is plumb_bob.
+        ``"plumb_bob"`` (5 coefficients), ``"rational"`` (8), ``"equidistant"`` (the fisheye's
+        4), or ``"auto"``: ``"rational"`` only when its held-out RMS (:func:`compare_models`, 5
+        folds) is lower than plumb_bob's by more than ``RATIONAL_GAIN`` (1%); the extra
+        coefficients otherwise fit noise and extrapolate badly towards the image corners. Then
+        ``"equidistant"`` only when its held-out RMS is lower than that of the pinhole model so
+        chosen by more than ``FISHEYE_GAIN`` (1%): a wide lens picks it by evidence, a normal
+        lens keeps the pinhole. With fewer than 7 views, ``"auto"`` is plumb_bob.
 
     Returns
     -------
@@ -545,8 +659,12 @@ def calibrate_intrinsics(
             logger.info("held-out RMS by model: %s", held_out)
             if held_out["rational"] < (1.0 - RATIONAL_GAIN) * held_out["plumb_bob"]:
                 model = "rational"
-    elif model not in ("plumb_bob", "rational"):
-        raise InputError(f"model must be 'auto', 'plumb_bob' or 'rational', got {model!r}")
+            if held_out["equidistant"] < (1.0 - FISHEYE_GAIN) * held_out[model]:
+                model = "equidistant"
+    elif model not in ("plumb_bob", "rational", "equidistant"):
+        raise InputError(
+            f"model must be 'auto', 'plumb_bob', 'rational' or 'equidistant', got {model!r}"
+        )
     rms, K, dist, std, per_view = _calibrate(obj, img, size, model)
     per_image = np.full(len(detections), np.nan)
     per_image[used] = per_view

@@ -7,6 +7,14 @@ IPPE (Collins and Bartoli, "Infinitesimal Plane-Based Pose Estimation", IJCV 201
 (``p_cam = T_cam_target @ p_target``) that explain the image of a plane; each is refined by
 ``cv2.solvePnPRefineLM``. Reprojection RMS is per corner,
 ``sqrt(mean(|u_projected - u_detected|^2))`` in pixels.
+
+A fisheye (``model="equidistant"``): the corners are unprojected to rays
+(:func:`~handeye.geometry.camera.equidistant_rays`, what ``cv2.fisheye.undistortPoints`` does
+within 90 degrees of the axis), turned into a virtual pinhole camera looking along their mean
+(so boards beyond 90 degrees from the optical axis work too), and IPPE runs on those normalized
+points; both of its poses, turned back, are refined on the pixels by Levenberg-Marquardt with the
+model's analytic Jacobian (:func:`refine_pixels`), so the two-fold ambiguity is handled as for a
+pinhole camera.
 """
 
 from __future__ import annotations
@@ -19,10 +27,11 @@ import numpy.typing as npt
 from numpy.typing import NDArray
 
 from handeye.errors import InputError
-from handeye.geometry import matrix_from_rotvec, rotvec_from_matrix, transform_from
+from handeye.geometry import matrix_from_rotvec, rotvec_from_matrix, skew, transform_from
+from handeye.geometry.camera import EQUIDISTANT, equidistant_rays, project_with_jacobians
 from handeye.vision.boards import require_opencv
 
-__all__ = ["SAME_POSE_PX", "PoseCandidate", "refine_pose", "solve_ippe"]
+__all__ = ["SAME_POSE_PX", "PoseCandidate", "refine_pixels", "refine_pose", "solve_ippe"]
 
 Array = NDArray[np.float64]
 
@@ -58,7 +67,11 @@ class PoseCandidate:
 
 
 def solve_ippe(
-    object_points: npt.ArrayLike, image_points: npt.ArrayLike, K: npt.ArrayLike, dist: npt.ArrayLike
+    object_points: npt.ArrayLike,
+    image_points: npt.ArrayLike,
+    K: npt.ArrayLike,
+    dist: npt.ArrayLike,
+    model: str = "plumb_bob",
 ) -> list[PoseCandidate]:
     """Both IPPE poses of planar ``object_points`` (k, 3), refined by Levenberg-Marquardt.
 
@@ -78,6 +91,8 @@ def solve_ippe(
     dist = np.asarray(dist, dtype=np.float64).reshape(-1)
     if len(obj) < 4 or len(obj) != len(img):
         raise InputError(f"PnP needs at least 4 matching points, got {len(obj)} and {len(img)}")
+    if model == EQUIDISTANT:
+        return _fisheye_ippe(obj, img, K, dist)
     _, rvecs, tvecs, _ = cv2.solvePnPGeneric(obj, img, K, dist, flags=cv2.SOLVEPNP_IPPE)
     # OpenCV's default of 20 iterations stops short from the far IPPE solution
     criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 100, 1e-10)
@@ -109,6 +124,7 @@ def refine_pose(
     K: npt.ArrayLike,
     dist: npt.ArrayLike,
     T_cam_target: npt.ArrayLike,
+    model: str = "plumb_bob",
 ) -> Array:
     """``T_cam_target`` (4, 4) minimising the reprojection error of ``object_points`` from the
     start ``T_cam_target`` (Levenberg-Marquardt): the same view's pose under other intrinsics."""
@@ -116,8 +132,86 @@ def refine_pose(
     obj = np.asarray(object_points, dtype=np.float64).reshape(-1, 3)
     img = np.asarray(image_points, dtype=np.float64).reshape(-1, 2)
     T = np.asarray(T_cam_target, dtype=np.float64)
+    if model == EQUIDISTANT:
+        return refine_pixels(obj, img, K, dist, T, model)[0]
     rvec, tvec = rotvec_from_matrix(T[:3, :3]).reshape(3, 1), T[:3, 3:].copy()
     criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 100, 1e-10)
     K, dist = np.asarray(K, dtype=np.float64), np.asarray(dist, dtype=np.float64).reshape(-1)
     r, t = cv2.solvePnPRefineLM(obj, img, K, dist, rvec, tvec, criteria)
     return transform_from(matrix_from_rotvec(r.ravel()), t.ravel())
+
+
+def _fisheye_ippe(obj: Array, img: Array, K: Array, dist: Array) -> list[PoseCandidate]:
+    """:func:`solve_ippe` for the equidistant model (module docstring)."""
+    cv2 = require_opencv()
+    rays = equidistant_rays(img, K, dist)
+    mean = rays.mean(axis=0)
+    d = mean / np.linalg.norm(mean)
+    hint = np.array([0.0, 1.0, 0.0]) if abs(d[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    x = np.cross(hint, d)
+    x /= np.linalg.norm(x)
+    R_v = np.stack([x, np.cross(d, x), d])  # rows: the virtual camera's axes
+    rv = rays @ R_v.T
+    if np.any(rv[:, 2] <= 1e-6):
+        raise InputError("the board's corners span more than a half space around the camera")
+    normalized = rv[:, :2] / rv[:, 2:]
+    _, rvecs, tvecs, _ = cv2.solvePnPGeneric(
+        obj, normalized, np.eye(3), np.zeros(4), flags=cv2.SOLVEPNP_IPPE
+    )
+    out: list[PoseCandidate] = []
+    first: Array | None = None
+    for k, (rvec, tvec) in enumerate(zip(rvecs, tvecs, strict=True)):
+        T0 = transform_from(R_v.T @ matrix_from_rotvec(rvec.ravel()), R_v.T @ tvec.ravel())
+        T, rms, uv = refine_pixels(obj, img, K, dist, T0, EQUIDISTANT)
+        if first is not None and np.abs(uv - first).max() < SAME_POSE_PX:
+            uv0 = project_with_jacobians(obj @ T0[:3, :3].T + T0[:3, 3], K, dist, EQUIDISTANT)[0]
+            rms0 = math.sqrt(float(np.mean(np.sum((uv0 - img) ** 2, axis=1))))
+            out.append(PoseCandidate(T0, rms0, 0, k, False))  # no second local minimum
+            continue
+        first = uv if first is None else first
+        out.append(PoseCandidate(T, rms, 0, k, True))
+    return out
+
+
+def refine_pixels(
+    object_points: npt.ArrayLike,
+    image_points: npt.ArrayLike,
+    K: npt.ArrayLike,
+    dist: npt.ArrayLike,
+    T_cam_target: npt.ArrayLike,
+    model: str,
+    max_iterations: int = 100,
+) -> tuple[Array, float, Array]:
+    r"""Levenberg-Marquardt on the pixel reprojection error of one pose under any camera model
+    of :mod:`handeye.geometry.camera`: ``T <- (exp([w]) R, t + b)``, ``dp/dw = -[R o]_x``,
+    ``dp/db = I``. Returns the pose, its RMS (pixels) and the projected points (k, 2)."""
+    obj = np.asarray(object_points, dtype=np.float64).reshape(-1, 3)
+    img = np.asarray(image_points, dtype=np.float64).reshape(-1, 2)
+    T = np.array(T_cam_target, dtype=np.float64)
+
+    def residual(T: Array) -> tuple[Array, Array, Array]:
+        Ro = obj @ T[:3, :3].T
+        uv, Jp, _ = project_with_jacobians(Ro + T[:3, 3], K, dist, model)
+        J = np.concatenate([-Jp @ skew(Ro), Jp], axis=2).reshape(-1, 6)
+        return (img - uv).ravel(), J, uv
+
+    r, J, uv = residual(T)
+    cost, damping = float(r @ r), 1e-3
+    for _ in range(max_iterations):
+        H, g = J.T @ J, J.T @ r
+        step = np.linalg.solve(H + damping * np.diag(np.diag(H) + 1e-12), g)
+        trial = T.copy()
+        trial[:3, :3] = matrix_from_rotvec(step[:3]) @ T[:3, :3]
+        trial[:3, 3] = T[:3, 3] + step[3:]
+        r_t, J_t, uv_t = residual(trial)
+        cost_t = float(r_t @ r_t)
+        if np.isfinite(cost_t) and cost_t <= cost:
+            converged = cost - cost_t <= 1e-14 * max(cost, 1e-30) or np.abs(step).max() < 1e-12
+            T, r, J, uv, cost, damping = trial, r_t, J_t, uv_t, cost_t, max(damping / 10, 1e-9)
+            if converged:
+                break
+        else:
+            damping *= 10
+            if damping > 1e8:
+                break
+    return T, math.sqrt(cost / len(obj)), uv

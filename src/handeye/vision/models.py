@@ -131,11 +131,11 @@ def candidates(
 def _fit(
     c: Candidate,
     robot_noise: tuple[float, float] | str,
-    data: tuple[Array, Corners, Array, Array, Array, Array, str, Loss],
+    data: tuple[Array, Corners, Array, Array, Array, Array, str, Loss, str],
     warm: ReprojectionFit | None,
     max_iterations: int,
 ) -> ReprojectionFit:
-    G, corners, K, dist, X0, Y0, setup, loss = data
+    G, corners, K, dist, X0, Y0, setup, loss, model = data
     return refine_reprojection(
         G,
         corners,
@@ -150,6 +150,7 @@ def _fit(
         loss=loss,
         max_iterations=max_iterations,
         warm=warm,
+        model=model,
     )
 
 
@@ -171,11 +172,13 @@ def _neighbour(c: Candidate, fits: dict[Candidate, ReprojectionFit]) -> Reprojec
 def choose_model(
     cands: list[Candidate],
     robot_noise: tuple[float, float] | str,
-    data: tuple[Array, Corners, Array, Array, Array, Array, str, Loss],
+    data: tuple[Array, Corners, Array, Array, Array, Array, str, Loss, str],
 ) -> tuple[ReprojectionFit, HeldOutImages, Candidate, ModelChoice | None]:
     """The candidate of the one-standard-error rule on held-out images (module docstring): its
     fit (to convergence), its held-out images, the candidate, and the record of the choice (None
-    with one candidate or fewer than :data:`MIN_CV_IMAGES` images: the simplest candidate)."""
+    with one candidate or fewer than :data:`MIN_CV_IMAGES` images: the simplest candidate).
+    ``data``: the robot poses, the corners, ``K``, ``dist``, the start X and Y, the setup, the
+    loss and the camera model (``"equidistant"``: the intrinsic block has 4 + 4 parameters)."""
     n, n_intrinsics = len(data[0]), 4 + len(data[3])
     cands = sorted(cands, key=lambda c: c.freedom(n, n_intrinsics))
     if len(cands) == 1 or n < MIN_CV_IMAGES:
@@ -286,8 +289,9 @@ def corner_adequacy(
     fit: ReprojectionFit, T_cam_target: Array, corners: Corners, K: Array, dist: Array
 ) -> CornerAdequacy:
     """:class:`~handeye.vision.result.CornerAdequacy` of a fit, with the images' own poses
-    ``T_cam_target`` (n, 4, 4) under the intrinsics ``K``, ``dist`` (the corners unscaled)."""
-    e_pnp = pose_reprojection(T_cam_target, corners, K, dist)
+    ``T_cam_target`` (n, 4, 4) under the intrinsics ``K``, ``dist`` of the fit's camera model
+    (the corners unscaled)."""
+    e_pnp = pose_reprojection(T_cam_target, corners, K, dist, fit.model)
     m, n = len(corners), len(T_cam_target)
     sol = fit.solution
     p = _determined(sol.reduced.S) if sol is not None else 12

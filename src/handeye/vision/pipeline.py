@@ -425,7 +425,7 @@ def calibrate_from_images(
     warnings.extend(solved.warnings)
     s_board = fit.scale if fit is not None else 1.0
     err, per_image = chain_reprojection(
-        G, scaled(corners, s_board), final.K, final.dist, X, Y, setup=setup
+        G, scaled(corners, s_board), final.K, final.dist, X, Y, setup=setup, model=final.model
     )
     choices = _choices(used, candidates, chosen, selection)
     chain_rms = dict(zip(final_used, per_image, strict=True))
@@ -643,7 +643,9 @@ def _refine(
     robot_noise, refine_intrinsics, scale, source, loss = model
     cands = candidates(robot_noise, refine_intrinsics, scale, source)
     fit, held, chosen, choice = choose_model(
-        cands, robot_noise, (G, corners, camera.K, camera.dist, start.X, start.Y, setup, loss)
+        cands,
+        robot_noise,
+        (G, corners, camera.K, camera.dist, start.X, start.Y, setup, loss, camera.model),
     )
     final = camera
     if chosen.refine_intrinsics:  # the calibration's figures belong to the camera before
@@ -657,6 +659,7 @@ def _refine(
                     final.K,
                     final.dist,
                     T[k],
+                    final.model,
                 )
                 for k, i in enumerate(kept)
             ]
@@ -825,6 +828,7 @@ def held_out_rms(
     refine_intrinsics: bool,
     loss: Loss = "none",
     folds: int = 5,
+    model: str = "plumb_bob",
 ) -> float:
     r"""Corner RMS (pixels) of images predicted through the chain by a refinement without them:
     the views are dealt into ``folds`` folds (view i into fold ``i % folds``); each fold's corners
@@ -847,10 +851,18 @@ def held_out_rms(
             robot_noise=robot_noise,
             refine_intrinsics=refine_intrinsics,
             loss=loss,
+            model=model,
         )
         held_out = _subset(corners, test)
         err, _ = chain_reprojection(
-            T_base_gripper[test], held_out, fit.K, fit.dist, fit.X, fit.Y, setup=setup
+            T_base_gripper[test],
+            held_out,
+            fit.K,
+            fit.dist,
+            fit.X,
+            fit.Y,
+            setup=setup,
+            model=fit.model,
         )
         squared += float(np.sum(err * err))
         count += len(err)
@@ -902,7 +914,7 @@ def _records(
                     [s_board * board.object_points[view.ids]], [view.image_points]
                 )
                 one_rms = chain_reprojection(
-                    G[i : i + 1], one, camera.K, camera.dist, X, Y, setup=setup
+                    G[i : i + 1], one, camera.K, camera.dist, X, Y, setup=setup, model=camera.model
                 )[1]
                 rms = float(one_rms[0])
             record = replace(

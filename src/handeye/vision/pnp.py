@@ -8,7 +8,8 @@ returns both, ``cv2.solvePnPGeneric(..., SOLVEPNP_IPPE)``; each is then refined 
 ``cv2.solvePnPRefineLM``. A symmetric chessboard adds a second ambiguity, the corner ordering
 (:mod:`handeye.vision.boards`). :func:`camera_poses` keeps the lower-error candidate and both
 IPPE candidates; :func:`pose_candidates` gives every (ordering x IPPE) candidate, so a later step
-can choose the one consistent with the robot motion.
+can choose the one consistent with the robot motion. A fisheye camera (``"equidistant"``) runs
+IPPE on its corners' rays turned into a virtual pinhole view (:mod:`handeye.vision.ippe`).
 
 Reprojection RMS is per corner: ``sqrt(mean(|u_projected - u_detected|^2))`` in pixels.
 """
@@ -96,7 +97,9 @@ def _candidates(
     detection: Detection, board: Board, intrinsics: Intrinsics, rotation: int
 ) -> list[PoseCandidate]:
     obj = board.object_points[detection.ids]
-    solutions = solve_ippe(obj, detection.image_points, intrinsics.K, intrinsics.dist)
+    solutions = solve_ippe(
+        obj, detection.image_points, intrinsics.K, intrinsics.dist, intrinsics.model
+    )
     return [replace(c, rotation_deg=rotation) for c in solutions]
 
 

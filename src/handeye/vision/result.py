@@ -388,7 +388,7 @@ class ImageCalibration:
     def predicted_corners(self, index: int, ids: npt.ArrayLike | None = None) -> Array:
         """Pixels (k, 2) of the board's corners ``ids`` (default: those detected in the image,
         else all) in image ``index``, projected through the robot chain from its measured robot
-        pose; NaN for corners behind the camera."""
+        pose; NaN for corners behind the camera (a fisheye's: beyond its image, never NaN)."""
         record = self.images[index]
         board = parse_board(self.board)
         if ids is None:
@@ -396,7 +396,10 @@ class ImageCalibration:
         o = self.board_scale * board.object_points[np.asarray(ids, dtype=np.int64)]
         P = predicted_camera_poses(record.T_base_gripper[None], self.X, self.Y, self.setup)[0]
         p = o @ P[:3, :3].T + P[:3, 3]
-        uv = project(np.where(p[:, 2:] > 0, p, 1.0), self.intrinsics.K, self.intrinsics.dist)
+        camera = self.intrinsics
+        if camera.model == "equidistant":
+            return project(p, camera.K, camera.dist, camera.model)
+        uv = project(np.where(p[:, 2:] > 0, p, 1.0), camera.K, camera.dist)
         return np.where(p[:, 2:] > 0, uv, np.nan)
 
     @property
@@ -514,7 +517,9 @@ def corner_cost(fit: ReprojectionFit, G: Array, corners: Corners, setup: str) ->
     :mod:`~handeye.estimation.reprojection`): half the whitened sum of squares of the corners
     (at the measured robot poses when fixed, at the estimated ones otherwise) and of the robot."""
     corners = scaled(corners, fit.scale)
-    err, _ = chain_reprojection(fit.G, corners, fit.K, fit.dist, fit.X, fit.Y, setup=setup)
+    err, _ = chain_reprojection(
+        fit.G, corners, fit.K, fit.dist, fit.X, fit.Y, setup=setup, model=fit.model
+    )
     cost = 0.5 * float(np.sum(err * err)) / fit.pixel_sigma**2
     if fit.robot_model != "fixed":
         from handeye.geometry import rotvec_from_matrix
