@@ -316,7 +316,9 @@ def test_calibrate_input_errors() -> None:
         calibrate_intrinsics(dets, "chessboard:9x6:0.02")
     with pytest.raises(InputError, match="has no corner counts; pass the resolved board"):
         calibrate_intrinsics(dets, "chessboard:auto:0.03")
-    with pytest.raises(InputError, match="model must be 'auto', 'plumb_bob', 'rational' or 'equidistant'"):
+    with pytest.raises(
+        InputError, match="model must be 'auto', 'plumb_bob', 'rational' or 'equidistant'"
+    ):
         calibrate_intrinsics(dets, "chessboard:9x6:0.03", model="tilted")
 
 
