@@ -181,12 +181,16 @@ def table(fov: float, setup: str, runs: list[dict[str, object]]) -> list[str]:
     lines = [
         f"### {fov:.0f} deg, {setup}: X error over {len(runs)} sets",
         "",
-        "| method | rotation median (deg) | rotation p90 | translation median (mm) | p90 |",
-        "|---|---|---|---|---|",
+        "| method | rotation median (deg) | rotation p90 | translation median (mm) | p90 "
+        "| failed |",
+        "|---|---|---|---|---|---|",
     ]
     for name, e in [("ours", ours), *((f"OpenCV {m}", cv[m]) for m in methods)]:
-        med, p90 = np.median(e, axis=0), np.percentile(e, 90, axis=0)
-        lines.append(f"| {name} | {med[0]:.4f} | {p90[0]:.4f} | {med[1]:.3f} | {p90[1]:.3f} |")
+        med, p90 = np.median(e, axis=0), np.percentile(e, 90, axis=0, method="higher")
+        failed = int(np.sum(~np.isfinite(e[:, 0])))
+        lines.append(
+            f"| {name} | {med[0]:.4f} | {p90[0]:.4f} | {med[1]:.3f} | {p90[1]:.3f} | {failed} |"
+        )
     best_r = min(methods, key=lambda m: float(np.median(cv[m][:, 0])))
     best_t = min(methods, key=lambda m: float(np.median(cv[m][:, 1])))
     ratio_r = float(np.median(ours[:, 0]) / np.median(cv[best_r][:, 0]))

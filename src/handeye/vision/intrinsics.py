@@ -58,7 +58,7 @@ from handeye.geometry import skew
 from handeye.geometry.camera import project_with_jacobians, split_intrinsics
 from handeye.vision.boards import AutoChessboard, Board, parse_board, require_opencv
 from handeye.vision.detection import Detection
-from handeye.vision.ippe import solve_ippe
+from handeye.vision.ippe import ippe_on_rays, solve_ippe
 
 __all__ = [
     "MODELS",
@@ -549,16 +549,16 @@ def _calibrate_fisheye(
     r"""The equidistant camera by maximum likelihood on the corners (Levenberg-Marquardt over the
     8 intrinsics and every view's pose, :class:`_FisheyeBundle`), from the start
     ``f = max(w, h) / pi``, the principal point at the centre, ``k = 0`` (``cv2.fisheye``'s)
-    and each view's IPPE pose under it (:func:`~handeye.vision.ippe.solve_ippe`, which takes
-    corners beyond 90 degrees, where ``cv2.fisheye.calibrate`` stops). The 1-sigma are those of
-    the Gauss-Newton covariance ``sigma^2 S^-1`` (the poses marginalised) with
-    ``sigma^2 = SSE / (2 m - 8 - 6 n)``. Returns ``(rms, K, dist, std, per_view_rms)``."""
+    and each view's IPPE pose on its rays under it (:func:`~handeye.vision.ippe.ippe_on_rays`,
+    unrefined; it takes corners beyond 90 degrees, where ``cv2.fisheye.calibrate`` stops). The
+    1-sigma are those of the Gauss-Newton covariance ``sigma^2 S^-1`` (the poses marginalised)
+    with ``sigma^2 = SSE / (2 m - 8 - 6 n)``. Returns ``(rms, K, dist, std, per_view_rms)``."""
     w, h = size
     f0 = max(w, h) / math.pi
     theta = np.array([f0, f0, (w - 1) / 2.0, (h - 1) / 2.0, 0.0, 0.0, 0.0, 0.0])
     K0, D0 = split_intrinsics(theta)
     poses = np.stack(
-        [min(solve_ippe(o, u, K0, D0, "equidistant"), key=lambda c: c.rms_px).T_cam_target
+        [min(ippe_on_rays(o, u, K0, D0), key=lambda c: c.rms_px).T_cam_target
          for o, u in zip(object_points, image_points, strict=True)]
     )  # fmt: skip
     counts = [len(o) for o in object_points]
@@ -622,6 +622,18 @@ def compare_models(
     return result
 
 
+def _choose_model(held_out: dict[str, float]) -> str:
+    """The model of :func:`calibrate_intrinsics`'s ``"auto"`` from the held-out RMS: plumb_bob
+    unless equidistant (4 coefficients, no more freedom) is lower by ``FISHEYE_GAIN``; then
+    rational (8 coefficients) only when lower than that choice by ``RATIONAL_GAIN``."""
+    simple = "plumb_bob"
+    if held_out["equidistant"] < (1.0 - FISHEYE_GAIN) * held_out["plumb_bob"]:
+        simple = "equidistant"
+    if held_out["rational"] < (1.0 - RATIONAL_GAIN) * held_out[simple]:
+        return "rational"
+    return simple
+
+
 def calibrate_intrinsics(
     detections: Sequence[Detection], board: Board | str, *, model: str = "auto"
 ) -> Intrinsics:
@@ -638,12 +650,12 @@ def calibrate_intrinsics(
         The board the detections were made with (resolved, not ``chessboard:auto``).
     model:
         ``"plumb_bob"`` (5 coefficients), ``"rational"`` (8), ``"equidistant"`` (the fisheye's
-        4), or ``"auto"``: ``"rational"`` only when its held-out RMS (:func:`compare_models`, 5
-        folds) is lower than plumb_bob's by more than ``RATIONAL_GAIN`` (1%); the extra
-        coefficients otherwise fit noise and extrapolate badly towards the image corners. Then
-        ``"equidistant"`` only when its held-out RMS is lower than that of the pinhole model so
-        chosen by more than ``FISHEYE_GAIN`` (1%): a wide lens picks it by evidence, a normal
-        lens keeps the pinhole. With fewer than 7 views, ``"auto"`` is plumb_bob.
+        4), or ``"auto"``, by the held-out RMS (:func:`compare_models`, 5 folds): plumb_bob,
+        or ``"equidistant"`` when its held-out RMS is lower by more than ``FISHEYE_GAIN`` (1%;
+        a wide lens picks it by evidence, a normal lens keeps the pinhole); then ``"rational"``
+        only when its held-out RMS is lower than that choice's by more than ``RATIONAL_GAIN``
+        (1%): its extra coefficients otherwise fit noise and extrapolate badly towards the
+        image corners. With fewer than 7 views, ``"auto"`` is plumb_bob.
 
     Returns
     -------
@@ -657,10 +669,7 @@ def calibrate_intrinsics(
         if len(used) >= 7:
             held_out = compare_models(detections, board)
             logger.info("held-out RMS by model: %s", held_out)
-            if held_out["rational"] < (1.0 - RATIONAL_GAIN) * held_out["plumb_bob"]:
-                model = "rational"
-            if held_out["equidistant"] < (1.0 - FISHEYE_GAIN) * held_out[model]:
-                model = "equidistant"
+            model = _choose_model(held_out)
     elif model not in ("plumb_bob", "rational", "equidistant"):
         raise InputError(
             f"model must be 'auto', 'plumb_bob', 'rational' or 'equidistant', got {model!r}"

@@ -141,8 +141,9 @@ def refine_pose(
     return transform_from(matrix_from_rotvec(r.ravel()), t.ravel())
 
 
-def _fisheye_ippe(obj: Array, img: Array, K: Array, dist: Array) -> list[PoseCandidate]:
-    """:func:`solve_ippe` for the equidistant model (module docstring)."""
+def ippe_on_rays(obj: Array, img: Array, K: Array, dist: Array) -> list[PoseCandidate]:
+    """Both IPPE poses of a fisheye view on its rays (module docstring), unrefined
+    (``refined=False``), with their pixel RMS, in IPPE's order."""
     cv2 = require_opencv()
     rays = equidistant_rays(img, K, dist)
     mean = rays.mean(axis=0)
@@ -158,18 +159,26 @@ def _fisheye_ippe(obj: Array, img: Array, K: Array, dist: Array) -> list[PoseCan
     _, rvecs, tvecs, _ = cv2.solvePnPGeneric(
         obj, normalized, np.eye(3), np.zeros(4), flags=cv2.SOLVEPNP_IPPE
     )
-    out: list[PoseCandidate] = []
-    first: Array | None = None
+    out = []
     for k, (rvec, tvec) in enumerate(zip(rvecs, tvecs, strict=True)):
         T0 = transform_from(R_v.T @ matrix_from_rotvec(rvec.ravel()), R_v.T @ tvec.ravel())
-        T, rms, uv = refine_pixels(obj, img, K, dist, T0, EQUIDISTANT)
+        uv0 = project_with_jacobians(obj @ T0[:3, :3].T + T0[:3, 3], K, dist, EQUIDISTANT)[0]
+        rms0 = math.sqrt(float(np.mean(np.sum((uv0 - img) ** 2, axis=1))))
+        out.append(PoseCandidate(T0, rms0, 0, k, False))
+    return out
+
+
+def _fisheye_ippe(obj: Array, img: Array, K: Array, dist: Array) -> list[PoseCandidate]:
+    """:func:`solve_ippe` for the equidistant model (module docstring)."""
+    out: list[PoseCandidate] = []
+    first: Array | None = None
+    for start in ippe_on_rays(obj, img, K, dist):
+        T, rms, uv = refine_pixels(obj, img, K, dist, start.T_cam_target, EQUIDISTANT)
         if first is not None and np.abs(uv - first).max() < SAME_POSE_PX:
-            uv0 = project_with_jacobians(obj @ T0[:3, :3].T + T0[:3, 3], K, dist, EQUIDISTANT)[0]
-            rms0 = math.sqrt(float(np.mean(np.sum((uv0 - img) ** 2, axis=1))))
-            out.append(PoseCandidate(T0, rms0, 0, k, False))  # no second local minimum
+            out.append(start)  # no second local minimum: the unrefined IPPE pose
             continue
         first = uv if first is None else first
-        out.append(PoseCandidate(T, rms, 0, k, True))
+        out.append(PoseCandidate(T, rms, 0, start.solution, True))
     return out
 
 
