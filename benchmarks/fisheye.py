@@ -25,7 +25,10 @@ Reported: per field of view and setup, the median and 90th percentile of the X e
 mm) and the ratio of ours to the best OpenCV method (target: at most 0.5); the models ours
 chose; and per field of view, the intrinsics: ours' RMS error against the truth for each of
 ``fx, fy, cx, cy, k1..k4`` beside the standard deviation of ``cv2.fisheye.calibrate``'s estimates
-over the sets (its Monte-Carlo spread; target: ours' RMS error within it).
+over the sets (its Monte-Carlo spread; target: ours' RMS error within it); and, since the four
+coefficients are strongly correlated one by one, the lens model as a whole: the RMS over the
+image (where the boards were) of the distance between where the true and the estimated camera
+put the same rays (:func:`mapping_error_px`), ours against cv2.fisheye.calibrate's.
 
 Run: ``python benchmarks/fisheye.py [--sets 6] [--images 14]`` (about 15 s a set on 2 cores);
 ``--smoke``: one set of 8 images at 190 degrees, eye-in-hand.
@@ -44,9 +47,10 @@ import cv2
 import numpy as np
 
 from handeye.geometry import rotation_distance, transform_from, transform_inverse
+from handeye.geometry.camera import equidistant_rays, project, split_intrinsics
 from handeye.sim import Noise
 from handeye.sim.images import fisheye_camera, render_image_set
-from handeye.vision import detect_board, parse_board
+from handeye.vision import Intrinsics, detect_board, parse_board
 from handeye.vision.pipeline import calibrate_from_images
 from rendered_sets import HAND_EYE, ROBOT_WORLD, _rt  # the same folder: run as a script
 
@@ -135,6 +139,23 @@ def opencv_errors(
     return out
 
 
+def mapping_error_px(camera: Intrinsics, theta: np.ndarray, theta_max: float) -> float:
+    """RMS (pixels) over a 64 x 48 grid of the image, where the true ray is within
+    ``theta_max`` of the axis (the field the boards covered), of the distance between where the
+    true camera and the camera ``theta`` (``fx, fy, cx, cy, k1..k4``) put the same rays: the
+    error of the lens model as a whole (its coefficients are correlated one by one)."""
+    w, h = camera.image_size
+    u, v = np.meshgrid(np.linspace(0, w - 1, 64), np.linspace(0, h - 1, 48))
+    uv = np.stack([u.ravel(), v.ravel()], axis=-1)
+    rays = equidistant_rays(uv, camera.K, camera.dist)
+    inside = rays[:, 2] >= np.cos(theta_max)
+    uv, rays = uv[inside], rays[inside]
+    K, dist = split_intrinsics(theta)
+    return float(
+        np.sqrt(np.mean(np.sum((project(rays, K, dist, "equidistant") - uv) ** 2, axis=1)))
+    )
+
+
 def one_set(fov: float, setup: str, seed: int, images: int) -> dict[str, object]:
     camera = fisheye_camera(fov)
     with tempfile.TemporaryDirectory() as folder:
@@ -163,13 +184,19 @@ def one_set(fov: float, setup: str, seed: int, images: int) -> dict[str, object]
     cv_theta = np.concatenate([K[[0, 1, 0, 1], [0, 1, 2, 2]], D])
     intr = ours.intrinsics  # the camera of the result (refined through the chain if chosen)
     our_theta = np.concatenate([intr.K[[0, 1, 0, 1], [0, 1, 2, 2]], intr.dist])
+    fisheye = intr.model == "equidistant"
+    p = np.einsum("nij,kj->nki", rs.T_cam_target[:, :3, :3], board.object_points)
+    p = p + rs.T_cam_target[:, None, :3, 3]
+    theta_max = float(np.max(np.arctan2(np.hypot(p[..., 0], p[..., 1]), p[..., 2])))
     return {
         "ours": errors(ours.X, rs.X),
         "opencv": cv_errors,
         "model": intr.model,
         "truth": truth,
         "cv_theta": cv_theta,
-        "our_theta": our_theta if intr.model == "equidistant" else np.full(8, np.nan),
+        "our_theta": our_theta if fisheye else np.full(8, np.nan),
+        "cv_px": mapping_error_px(camera, cv_theta, theta_max),
+        "our_px": mapping_error_px(camera, our_theta, theta_max) if fisheye else np.nan,
         "cv_views": f"{len(solved)}/{len(found)}",
     }
 
@@ -231,10 +258,21 @@ def intrinsics_table(fov: float, runs: list[dict[str, object]]) -> list[str]:
             f"| {name} | {truth[k]:.5g} | {e_ours:.3g} | {e_cv:.3g} | {spread:.3g} | "
             f"{'yes' if ok else 'no'} |"
         )
+    our_px = np.array([r["our_px"] for r in runs], dtype=float)
+    cv_px = np.array([r["cv_px"] for r in runs], dtype=float)
+    our_px = our_px[np.isfinite(our_px)]
+    ok = np.sqrt(np.mean(our_px**2)) <= np.sqrt(np.mean(cv_px**2))
     lines += [
         "",
         f"Ours within the Monte-Carlo spread of cv2.fisheye.calibrate for {sum(within)} of "
         f"{len(PARAMS)} parameters ({len(ours)} of {len(runs)} sets chose equidistant).",
+        "",
+        "The lens model as a whole (`mapping_error_px`: RMS over the image of the distance "
+        "between where the true and the estimated camera put the same rays), over the sets: "
+        f"ours median {np.median(our_px):.3f} px, RMS {np.sqrt(np.mean(our_px**2)):.3f} px; "
+        f"cv2.fisheye.calibrate median {np.median(cv_px):.3f} px, RMS "
+        f"{np.sqrt(np.mean(cv_px**2)):.3f} px; ours within cv2's spread (RMS of ours <= RMS "
+        f"of cv2's): {'yes' if ok else 'no'}.",
         "",
     ]
     return lines
