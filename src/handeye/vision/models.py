@@ -142,11 +142,11 @@ def candidates(
 def _fit(
     c: Candidate,
     robot_noise: tuple[float, float] | str,
-    data: tuple[Array, Corners, Array, Array, Array, Array, str, Loss],
+    data: tuple[Array, Corners, Array, Array, Array, Array, str, Loss, str],
     warm: ReprojectionFit | None,
     max_iterations: int,
 ) -> ReprojectionFit:
-    G, corners, K, dist, X0, Y0, setup, loss = data
+    G, corners, K, dist, X0, Y0, setup, loss, model = data
     return refine_reprojection(
         G,
         corners,
@@ -161,6 +161,7 @@ def _fit(
         loss=loss,
         max_iterations=max_iterations,
         warm=warm,
+        model=model,
     )
 
 
@@ -182,12 +183,14 @@ def _neighbour(c: Candidate, fits: dict[Candidate, ReprojectionFit]) -> Reprojec
 def choose_model(
     cands: list[Candidate],
     robot_noise: tuple[float, float] | str,
-    data: tuple[Array, Corners, Array, Array, Array, Array, str, Loss],
+    data: tuple[Array, Corners, Array, Array, Array, Array, str, Loss, str],
     pnp_sigma_px: float | None = None,
 ) -> tuple[ReprojectionFit, HeldOutImages, Candidate, ModelChoice | None]:
     """The candidate of the one-standard-error rule on held-out images (module docstring): its
     fit (to convergence), its held-out images, the candidate, and the record of the choice (None
     with one candidate or fewer than :data:`MIN_CV_IMAGES` images: the simplest candidate).
+    ``data``: the robot poses, the corners, ``K``, ``dist``, the start X and Y, the setup, the
+    loss and the camera model (``"equidistant"``: the intrinsic block has 4 + 4 parameters).
     With the pixel sigma of the images' own PnP poses ``pnp_sigma_px``, a chosen model that does
     not fit the corners gives way to one that does and predicts as well
     (:func:`_prefer_fitting`)."""
@@ -414,11 +417,12 @@ def corner_adequacy(
     fit: ReprojectionFit, T_cam_target: Array, corners: Corners, K: Array, dist: Array
 ) -> CornerAdequacy:
     """:class:`~handeye.vision.result.CornerAdequacy` of a fit, with the images' own poses
-    ``T_cam_target`` (n, 4, 4) under the intrinsics ``K``, ``dist`` (the corners unscaled)."""
+    ``T_cam_target`` (n, 4, 4) under the intrinsics ``K``, ``dist`` of the fit's camera model
+    (the corners unscaled)."""
     m = len(corners)
     sol = fit.solution
     p = _determined(sol.reduced.S) if sol is not None else 12
-    pnp_sigma, sse_pnp, dof_pnp = _pnp_scatter(T_cam_target, corners, K, dist)
+    pnp_sigma, sse_pnp, dof_pnp = _pnp_scatter(T_cam_target, corners, K, dist, fit.model)
     dof_chain = max(2 * m - p, 1)
     sse_chain = m * fit.chain_rms_px**2
     return CornerAdequacy(
@@ -433,17 +437,19 @@ def corner_adequacy(
     )
 
 
-def pnp_sigma_px(T_cam_target: Array, corners: Corners, K: Array, dist: Array) -> float:
+def pnp_sigma_px(
+    T_cam_target: Array, corners: Corners, K: Array, dist: Array, model: str = "plumb_bob"
+) -> float:
     """The pixel sigma of the corners under the images' own poses ``T_cam_target`` (n, 4, 4):
     ``sqrt(SSE / (2m - 6n))``, the measure of the pixel noise a corner model is held to."""
-    return _pnp_scatter(T_cam_target, corners, K, dist)[0]
+    return _pnp_scatter(T_cam_target, corners, K, dist, model)[0]
 
 
 def _pnp_scatter(
-    T_cam_target: Array, corners: Corners, K: Array, dist: Array
+    T_cam_target: Array, corners: Corners, K: Array, dist: Array, model: str
 ) -> tuple[float, float, int]:
     """The PnP pixel sigma, its sum of squares and its degrees of freedom."""
-    e = pose_reprojection(T_cam_target, corners, K, dist)
+    e = pose_reprojection(T_cam_target, corners, K, dist, model)
     sse = float(np.sum(e * e))
     dof = max(2 * len(corners) - 6 * len(T_cam_target), 1)
     return math.sqrt(sse / dof), sse, dof
