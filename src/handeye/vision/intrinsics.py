@@ -622,12 +622,36 @@ def compare_models(
     return result
 
 
+#: ``model="auto"`` tries the equidistant model when a corner is this far (degrees) from the
+#: optical axis under a pinhole calibration of all views (or when that calibration fails).
+WIDE_DEG = 45.0
+
+
+def _wide(
+    object_points: Sequence[Array], image_points: Sequence[Array], size: tuple[int, int]
+) -> bool:
+    """Whether the views reach :data:`WIDE_DEG` from the optical axis: the largest angle of the
+    corners' rays under OpenCV's pinhole calibration of all views (plumb_bob). Within it a
+    pinhole with polynomial distortion describes any lens a robot carries (and the fisheye's
+    five held-out calibrations are not paid for); beyond it, or when that calibration fails,
+    the equidistant model is a candidate of the held-out choice."""
+    cv2 = require_opencv()
+    try:
+        _, K, dist, _, _ = _calibrate(object_points, image_points, size, "plumb_bob")
+    except (InputError, cv2.error, np.linalg.LinAlgError):
+        return True
+    uv = np.concatenate([np.asarray(p, dtype=np.float64).reshape(-1, 1, 2) for p in image_points])
+    xy = cv2.undistortPoints(uv, K, dist).reshape(-1, 2)
+    angle = np.degrees(np.arctan(np.hypot(xy[:, 0], xy[:, 1])))
+    return not bool(np.all(angle < WIDE_DEG))
+
+
 def _choose_model(held_out: dict[str, float]) -> str:
     """The model of :func:`calibrate_intrinsics`'s ``"auto"`` from the held-out RMS: plumb_bob
     unless equidistant (4 coefficients, no more freedom) is lower by ``FISHEYE_GAIN``; then
     rational (8 coefficients) only when lower than that choice by ``RATIONAL_GAIN``."""
     simple = "plumb_bob"
-    if held_out["equidistant"] < (1.0 - FISHEYE_GAIN) * held_out["plumb_bob"]:
+    if held_out.get("equidistant", math.inf) < (1.0 - FISHEYE_GAIN) * held_out["plumb_bob"]:
         simple = "equidistant"
     if held_out["rational"] < (1.0 - RATIONAL_GAIN) * held_out[simple]:
         return "rational"
@@ -652,7 +676,8 @@ def calibrate_intrinsics(
         ``"plumb_bob"`` (5 coefficients), ``"rational"`` (8), ``"equidistant"`` (the fisheye's
         4), or ``"auto"``, by the held-out RMS (:func:`compare_models`, 5 folds): plumb_bob,
         or ``"equidistant"`` when its held-out RMS is lower by more than ``FISHEYE_GAIN`` (1%;
-        a wide lens picks it by evidence, a normal lens keeps the pinhole); then ``"rational"``
+        a wide lens picks it by evidence, a normal lens keeps the pinhole; tried only when the
+        corners reach :data:`WIDE_DEG` from the axis, :func:`_wide`); then ``"rational"``
         only when its held-out RMS is lower than that choice's by more than ``RATIONAL_GAIN``
         (1%): its extra coefficients otherwise fit noise and extrapolate badly towards the
         image corners. With fewer than 7 views, ``"auto"`` is plumb_bob.
@@ -667,7 +692,10 @@ def calibrate_intrinsics(
     if model == "auto":
         model = "plumb_bob"
         if len(used) >= 7:
-            held_out = compare_models(detections, board)
+            models: tuple[str, ...] = ("plumb_bob", "rational")
+            if _wide(obj, img, size):
+                models = (*models, "equidistant")
+            held_out = compare_models(detections, board, models)
             logger.info("held-out RMS by model: %s", held_out)
             model = _choose_model(held_out)
     elif model not in ("plumb_bob", "rational", "equidistant"):
