@@ -86,6 +86,8 @@ def moved_camera(setup, X, Y, G_true, noise, gen):
 
 
 def trial(task: tuple) -> dict:
+    from scipy.stats import chi2
+
     regime, seed, n, given = task
     setup, X, Y, G, G_true, C, noise = pair_data(regime, seed, n)
     model = noise.model() if given and REGIMES[regime][0] == "sim" else None
@@ -99,11 +101,14 @@ def trial(task: tuple) -> dict:
         full = handeye.compare(a, new, alpha=LEVEL)
         diag = handeye.compare(a.to_dict(), new.to_dict(), alpha=LEVEL)
         cam = full.camera
+        t = full.total
         out[label] = (
             full.moved,
             getattr(full, cam).p_value < LEVEL,
             diag.moved,
-            full.total.statistic,
+            t.statistic,
+            chi2.sf(t.statistic, t.dof) < LEVEL,  # the chi-square law alone (before)
+            t.denominator_dof,
         )
     out["jackknife"] = a.uncertainty is not None and a.uncertainty.kind == "jackknife"
     return out
@@ -117,16 +122,19 @@ def table(results: dict, pairs: int) -> None:
     print(
         "| data | noise levels | false alarm: X and Y (12 dof) | false alarm: camera only "
         "(6 dof) | false alarm: per-axis sigmas only | detected: X and Y | detected: camera "
-        "only | detected: per-axis sigmas only | mean chi2 (12 expected) |"
+        "only | detected: per-axis sigmas only | mean chi2 (12 expected) | false alarm: "
+        "chi-square law alone (12 dof) | median denominator dof m |"
     )
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for (regime, given), rows in results.items():
         null = np.array([r["null"][:3] for r in rows], dtype=float)
         moved = np.array([r["moved"][:3] for r in rows], dtype=float)
         chi2 = np.mean([r["null"][3] for r in rows])
+        before = np.mean([r["null"][4] for r in rows])
+        m = np.median([r["null"][5] for r in rows])
         cells = [f"{v:.1%}" for v in (*null.mean(0), *moved.mean(0))]
         print(f"| {regime} | {'given' if given else 'estimated'} | " + " | ".join(cells)
-              + f" | {chi2:.2f} |")  # fmt: skip
+              + f" | {chi2:.2f} | {before:.1%} | {m:.0f} |")  # fmt: skip
 
 
 def main() -> None:

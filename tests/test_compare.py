@@ -55,6 +55,7 @@ def test_the_statistic_is_the_hand_computed_chi_square(pair):
     _, old, _ = pair
     d = old.to_dict()
     d.update(covariance_dict(old))
+    d["covariance"].update(perturbations=[], adjustment=None, dof=None)  # taken as known
     shift = np.array([0.4e-3, -0.2e-3, 0.3e-3])
     new = moved_dict(d, dt_m=shift)
     c = handeye.compare(d, new)
@@ -63,6 +64,7 @@ def test_the_statistic_is_the_hand_computed_chi_square(pair):
     expected = delta @ np.linalg.solve(C, delta)
     assert c.total.statistic == pytest.approx(expected, rel=1e-6)
     assert c.total.p_value == pytest.approx(stats.chi2.sf(expected, 12), rel=1e-6)
+    assert np.isinf(c.total.denominator_dof) and c.total.scale == 1.0
     assert c.X.translation_mm == pytest.approx(1e3 * np.linalg.norm(shift))
     assert c.Y.translation_mm == pytest.approx(0.0, abs=1e-9)
 

@@ -9,12 +9,54 @@ b)``, rotations about the parent frame's axes), the change from OLD to NEW is th
              \log(R_{Y,new} R_{Y,old}^T),\; t_{Y,new} - t_{Y,old}\big).
 
 The test. Two independent calibrations of an unchanged rig give ``d ~ N(0, C_old + C_new)`` to
-first order, so ``chi2 = d^T (C_old + C_new)^+ d`` follows a chi-square law with ``k`` degrees of
-freedom, ``k`` the rank of ``C_old + C_new`` on the components both calibrations determine (a
-part the motions leave undetermined, NaN in a covariance, is left out). The p-value is
-``P(chi2_k > chi2)``; the rig "moved" when ``p < alpha`` (default 5%). Each of X and Y is also
-tested alone (its 6 components), and reported as the equivalent normal deviate ``z`` with the
-same two-sided p-value ("the camera moved by 1.2 mm, 4.1 sigma").
+first order, so with known covariances ``T = d^T (C_old + C_new)^+ d`` follows a chi-square law
+with ``k`` degrees of freedom, ``k`` the rank of ``C_old + C_new`` on the components both
+calibrations determine (a part the motions leave undetermined, NaN in a covariance, is left
+out). The rig "moved" when ``p < alpha`` (default 5%). Each of X and Y is also tested alone (its
+6 components), and reported as the equivalent normal deviate ``z`` with the same two-sided
+p-value ("the camera moved by 1.2 mm, 4.1 sigma").
+
+Estimated covariances. A covariance computed with noise levels estimated from the same poses
+(REML, ``noise.source == "estimated"``), or a jackknife over ``n`` views, is itself uncertain,
+which widens the law of ``T`` (a Hotelling-type statistic). Write the estimate as
+``C_hat = C + Delta`` (independent of ``d``: in the linear model the residuals that estimate
+the noise are independent of the estimates of X and Y) and whiten by ``C``: ``T = u^T (I +
+D)^-1 u`` with ``u ~ N(0, I_k)`` and ``D = C^-1/2 Delta C^-1/2``. Its law is taken as
+``lambda k F(k, m)`` by Kenward and Roger's match (1997, section 3) of the first two moments of
+``T``, expanded to second order in ``D`` with their corrections, which make it exact for
+Hotelling's T^2 (a Wishart covariance) and for one estimated scale (``T / k ~ F(k, nu)``). It
+needs two numbers,
+
+.. math::
+    a = E[(\mathrm{tr}\, D)^2], \qquad b = E[\mathrm{tr}(D^2)],
+
+from which ``E[T] / k = 1 / (1 - b / k)``, a variance, ``m = 4 + (k + 2) / (k rho - 1)`` with
+``rho = Var[T / k] / (2 E[T / k]^2)`` and ``lambda = E[T / k] (m - 2) / m``; no uncertainty
+(``a = b = 0``) gives ``m = inf``, the chi-square law. ``a`` and ``b`` come from
+each side's own record, derived rather than fitted:
+
+- noise levels estimated: ``Delta = sum_k (p_hat_k - p_k) dC/dp_k`` over the three variance
+  components REML estimates (robot rotation, camera rotation, translation:
+  :mod:`handeye.estimation.noise`), with ``dC/dp_k = C G_k C``, ``G_k = sum_i J_i^T
+  Sigma_i^-1 D_ik Sigma_i^-1 J_i`` (``Sigma_i = sum_k p_k D_ik`` the pose's chain covariance)
+  and ``Cov(p_hat)`` the inverse of the REML information ``1/2 tr(P D_k P D_l)`` (``P`` the
+  residual projector): the side's ``perturbations`` ``E_j = sum_k dC/dp_k W^1/2_kj``,
+  ``Delta = sum_j xi_j E_j``, ``xi ~ N(0, I)``;
+- a jackknife over ``n`` views: a Wishart law with ``nu = n - 1`` degrees of freedom,
+  ``E[(tr D)^2] = 2 tr(Q^2) / nu``, ``E[tr D^2] = (tr(Q)^2 + tr(Q^2)) / nu`` with ``Q = C^-1/2
+  C_side C^-1/2``;
+- noise levels given: none.
+
+With estimated noise levels the weights of the fit are themselves estimates, which makes X and Y
+vary more than ``C`` says and ``C(p_hat)`` a biased estimate of ``C``; Kenward and Roger's
+adjusted covariance corrects both to second order, ``C_A = C + 2 Lambda``, ``Lambda = C
+(sum_kl W_kl (Q_kl - G_k C G_l)) C`` with ``Q_kl = sum_i J_i^T S_k S_l Sigma_i^-1 J_i``
+(``S_k = Sigma_i^-1 D_ik``; zero for a single scale), and the test uses ``C_A`` for that side.
+
+Beyond the expansion (``b >= k``, or its variance's denominators not positive: a jackknife over
+fewer views than the components, as with 8 images for 12), there is no law for the joint
+statistic: its p-value is then Bonferroni's of X's and Y's, ``min(1, 2 min(p_X, p_Y))``, and
+said so in ``notes``; when X or Y alone is beyond it too, compare raises InputError.
 
 The covariances. From a :class:`~handeye.result.Calibration` of ``auto``: the full 12 x 12
 covariance of (X, Y), the inverse information at the estimate
@@ -30,8 +72,8 @@ correlations: the test is then approximate, and said so in ``notes``).
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass, field, replace
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -69,6 +111,10 @@ class _Side:
     frames: tuple[tuple[str, str], tuple[str, str]]
     covariance: Array  # (12, 12), NaN rows/columns for undetermined components
     full: bool  # correlations known
+    # the covariance's own uncertainty (module docstring): Delta = sum_j xi_j E_j, and the
+    # Wishart degrees of freedom of a jackknife (inf: none)
+    perturbations: Array = field(default_factory=lambda: np.zeros((0, 12, 12)))
+    dof: float = float("inf")
 
 
 @dataclass(frozen=True)
@@ -76,7 +122,9 @@ class Change:
     """The change of one transform (or of both, ``which="X and Y"``): its rotation (degrees) and
     translation (millimetres, the vector and its norm), the chi-square ``statistic`` over its
     ``dof`` determined components, the ``p_value`` and the equivalent normal deviate
-    ``sigma`` (two-sided)."""
+    ``sigma`` (two-sided). With estimated covariances the law of the statistic is ``scale *
+    dof * F(dof, denominator_dof)`` (module docstring); ``denominator_dof`` is ``inf`` (the
+    chi-square law, ``scale`` 1) when both covariances are known."""
 
     which: str
     rotation_deg: float
@@ -86,6 +134,8 @@ class Change:
     dof: int
     p_value: float
     sigma: float
+    denominator_dof: float = float("inf")
+    scale: float = 1.0
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -96,6 +146,12 @@ class Change:
             "dof": self.dof,
             "p_value": self.p_value,
             "sigma": self.sigma,
+            "law": {
+                "denominator_dof": None
+                if not np.isfinite(self.denominator_dof)
+                else float(self.denominator_dof),
+                "scale": self.scale if np.isfinite(self.scale) else None,
+            },
         }
 
 
@@ -165,10 +221,32 @@ def _sqrt_psd(C: Array, inverse: bool = False) -> Array:
     return np.asarray((V * r) @ V.T, dtype=np.float64)
 
 
-def covariance_12(calibration: Calibration) -> tuple[Array, bool]:
+def _pose_level(calibration: Any) -> Calibration | None:
+    """The :class:`Calibration` of a result: itself, or an image calibration's pose-level part."""
+    if isinstance(calibration, Calibration):
+        return calibration
+    inner = getattr(calibration, "calibration", None)
+    return inner if isinstance(inner, Calibration) else None
+
+
+def _congruent(L: Array, cx: Array, cy: Array) -> Array:
+    """``A L A^T`` with ``A = blockdiag(R_X^1/2 L_X^-1/2, R_Y^1/2 L_Y^-1/2)``: the joint ``L``
+    taken to the reported blocks ``cx``, ``cy`` (NaN where undetermined)."""
+    reported = np.zeros((12, 12))
+    reported[:6, :6], reported[6:, 6:] = cx, cy
+    bad = np.isnan(np.diag(reported))
+    A = np.zeros((12, 12))
+    for b in (slice(0, 6), slice(6, 12)):
+        R_b = np.where(np.isnan(reported[b, b]), 0.0, reported[b, b])
+        A[b, b] = _sqrt_psd(R_b) @ _sqrt_psd(L[b, b], inverse=True)
+    return np.asarray(A @ L @ A.T + _nan_rows(bad), dtype=np.float64)
+
+
+def covariance_12(calibration: Any) -> tuple[Array, bool]:
     """The 12 x 12 covariance of (X, Y) of a calibration (module docstring) and whether its
     correlations between X and Y are known (False: block-diagonal from ``covariance_X`` and
-    ``covariance_Y``). NaN marks the undetermined components.
+    ``covariance_Y``). NaN marks the undetermined components. For a calibration from images the
+    correlations are those of the refinement on the corners (its joint covariance).
 
     Raises
     ------
@@ -184,22 +262,19 @@ def covariance_12(calibration: Calibration) -> tuple[Array, bool]:
             f"a calibration of method {calibration.method!r} has no uncertainty; compare needs "
             "the covariance of X and Y: calibrate with method 'auto'"
         )
-    reported = np.zeros((12, 12))
-    reported[:6, :6], reported[6:, 6:] = cx, cy
-    bad = np.isnan(np.diag(reported))
-    G, C, noise = calibration.T_base_gripper, calibration.T_cam_target, calibration.noise
-    if G is None or C is None or noise is None:
-        return np.where(np.isnan(reported), 0.0, reported) + _nan_rows(bad), False
-    keep = calibration.inliers
-    S = information(
-        G[keep], C[keep], calibration.X, calibration.Y, setup=calibration.setup, noise=noise.model
-    )
-    L = covariance_of(S)
-    A = np.zeros((12, 12))
-    for b in (slice(0, 6), slice(6, 12)):
-        R_b = np.where(np.isnan(reported[b, b]), 0.0, reported[b, b])
-        A[b, b] = _sqrt_psd(R_b) @ _sqrt_psd(L[b, b], inverse=True)
-    return A @ L @ A.T + _nan_rows(bad), True
+    fit = getattr(calibration, "fit", None)
+    if not isinstance(calibration, Calibration) and fit is not None:  # images: the corners' fit
+        return _congruent(np.asarray(fit.covariance, dtype=np.float64)[:12, :12], cx, cy), True
+    cal = _pose_level(calibration)
+    if cal is None or cal.T_base_gripper is None or cal.T_cam_target is None or cal.noise is None:
+        diag = np.full((12, 12), np.nan)
+        diag[:6, :6], diag[6:, 6:] = cx, cy
+        bad = np.isnan(np.diag(diag))
+        return np.where(np.isnan(diag), 0.0, diag) + _nan_rows(bad), False
+    keep = cal.inliers
+    G, C = cal.T_base_gripper[keep], cal.T_cam_target[keep]
+    L = covariance_of(information(G, C, cal.X, cal.Y, setup=cal.setup, noise=cal.noise.model))
+    return _congruent(L, cx, cy), True
 
 
 def _nan_rows(bad: NDArray[np.bool_]) -> Array:
@@ -210,22 +285,130 @@ def _nan_rows(bad: NDArray[np.bool_]) -> Array:
     return out
 
 
+class NoiseSensitivity(NamedTuple):
+    """What :func:`noise_information` returns: the variance components ``p`` (3,), ``G``
+    (3, 12, 12), ``Q`` (3, 3, 12, 12) and the REML ``information`` (3, 3) of ``p``."""
+
+    p: Array
+    G: Array
+    Q: Array
+    information: Array
+
+
+def noise_information(
+    T_base_gripper: Array, T_cam_target: Array, X: Array, Y: Array, *, setup: str, noise: Any
+) -> NoiseSensitivity:
+    r"""What the covariance of (X, Y) owes to the estimated noise levels (module docstring).
+
+    For the variance components ``p = (sigma_robot,rot^2, sigma_camera,rot^2, sigma_trans^2)`` of
+    the chain model (:mod:`handeye.estimation.noise`), with ``Sigma_i = sum_k p_k D_ik``:
+
+    .. math::
+        F = \sum_i J_i^T \Sigma_i^{-1} J_i, \quad
+        G_k = \sum_i J_i^T \Sigma_i^{-1} D_{ik} \Sigma_i^{-1} J_i, \quad
+        I_{kl} = \tfrac12 \mathrm{tr}(P D_k P D_l),
+
+    ``P = Sigma^-1 - Sigma^-1 J F^+ J^T Sigma^-1`` the REML residual projector (summed pose by
+    pose: ``tr(P D_k P D_l) = sum_i tr(S_k S_l) - 2 tr(F^+ sum_i J_i^T S_k S_l Sigma_i^-1 J_i)
+    + tr(F^+ G_k F^+ G_l)`` with ``S_k = Sigma_i^-1 D_ik``).
+
+    Returns ``p`` (3,), ``G`` (3, 12, 12) (``dC/dp_k = C G_k C`` for ``C = F^-1``), ``Q_kl =
+    sum_i J_i^T S_k S_l Sigma_i^-1 J_i`` (3, 3, 12, 12) and the REML information ``I`` (3, 3) of
+    ``p`` (the inverse of the estimates' covariance ``W``).
+    """
+    from handeye.estimation.engine import covariance_of
+    from handeye.estimation.likelihood import chain_residual_model
+
+    _, A, _, J = chain_residual_model(T_base_gripper, T_cam_target, X, Y, setup)
+    s = noise.as_array()
+    p = np.array([s[0] ** 2, s[2] ** 2, s[1] ** 2 + s[3] ** 2])
+    D = np.zeros((3, len(A), 6, 6))
+    D[0] = A @ np.swapaxes(A, -1, -2)
+    D[1, :, 0:3, 0:3] = np.eye(3)
+    D[2, :, 3:6, 3:6] = np.eye(3)
+    Sigma_inv = np.linalg.inv(np.einsum("k,knij->nij", p, D))
+    S = Sigma_inv[None] @ D  # (3, n, 6, 6): Sigma^-1 D_k
+    SiJ = Sigma_inv @ J  # (n, 6, 12)
+    F_inv = covariance_of(np.einsum("nji,njk->ik", J, SiJ))
+    G = np.einsum("nji,knjl,nlm->kim", J, S, SiJ, optimize=True)  # J^T S_k Sigma^-1 J
+    SS = np.einsum("knij,lnjm->klnim", S, S)  # S_k S_l
+    Q = np.einsum("nja,klnjm,nmb->klab", J, SS, SiJ, optimize=True)  # J^T S_k S_l Sigma^-1 J
+    first = np.einsum("klnii->kl", SS)
+    middle = np.einsum("ab,klba->kl", F_inv, Q)
+    last = np.einsum("ab,kbc,cd,lda->kl", F_inv, G, F_inv, G, optimize=True)
+    info = 0.5 * (first - 2.0 * middle + last)
+    return NoiseSensitivity(p, G, Q, 0.5 * (info + info.T))
+
+
+def _noise_terms(calibration: Any, C: Array) -> tuple[Array, Array]:
+    """The perturbations ``E_j`` (m, 12, 12) of the reported covariance ``C`` owed to noise levels
+    estimated from the poses, and Kenward and Roger's adjustment ``2 Lambda`` (12, 12) of ``C``
+    (module docstring); none ((0, 12, 12), zeros) when the levels were given, the result
+    reports a jackknife, or it is not a pose calibration with its poses."""
+    none = np.zeros((0, 12, 12)), np.zeros((12, 12))
+    cal = calibration if isinstance(calibration, Calibration) else None
+    if cal is None or cal.noise is None or cal.noise.source != "estimated":
+        return none
+    if cal.uncertainty is not None and cal.uncertainty.kind != "linearised":
+        return none
+    if cal.T_base_gripper is None or cal.T_cam_target is None:
+        return none
+    keep = cal.inliers
+    G_poses, C_poses = cal.T_base_gripper[keep], cal.T_cam_target[keep]
+    ns = noise_information(G_poses, C_poses, cal.X, cal.Y, setup=cal.setup, noise=cal.noise.model)
+    w, V = np.linalg.eigh(ns.information)
+    ok = w > 1e-12 * max(float(w[-1]), 1e-300)
+    W_half = V[:, ok] / np.sqrt(w[ok])  # W = Cov(p_hat) = W_half W_half^T
+    C0 = np.where(np.isnan(C), 0.0, C)
+    dC = np.einsum("ij,kjl,lm->kim", C0, ns.G, C0)  # dC/dp_k = C G_k C
+    E = np.einsum("kim,kj->jim", dC, W_half)
+    W = W_half @ W_half.T
+    inner = np.einsum("kl,klab->ab", W, ns.Q) - np.einsum(
+        "kl,kab,bc,lcd->ad", W, ns.G, C0, ns.G, optimize=True
+    )
+    Lam = C0 @ (0.5 * (inner + inner.T)) @ C0
+    bad = np.isnan(np.diag(C))
+    adjustment = np.where(bad[:, None] | bad[None, :], 0.0, 2.0 * Lam)
+    return np.asarray(E, dtype=np.float64), np.asarray(adjustment, dtype=np.float64)
+
+
+def _jackknife_dof(calibration: Any) -> float:
+    """``n - 1`` for a covariance that is a jackknife over ``n`` views, else ``inf``."""
+    cal = _pose_level(calibration)
+    u = cal.uncertainty if cal is not None else None
+    if u is not None and u.kind == "jackknife" and u.n > 1:
+        return float(u.n - 1)
+    return float("inf")
+
+
+def _listed(M: Array) -> list[list[float | None]]:
+    return [[None if np.isnan(v) else float(v) for v in row] for row in M]
+
+
 def covariance_dict(calibration: Any) -> dict[str, Any]:
     """The ``covariance`` key of a result file (written by ``handeye calibrate``): the 12 x 12
     covariance of (X, Y) of :func:`covariance_12` in radians and metres, the parameters' order,
-    and whether the correlations between X and Y are known; ``{}`` when there is no
-    uncertainty (a closed form) or the result is not a pose calibration."""
-    if not isinstance(calibration, Calibration) or calibration.covariance_X is None:
+    whether the correlations between X and Y are known, and the covariance's own uncertainty
+    (module docstring): ``perturbations`` (the ``E_j``, owed to estimated noise levels), the
+    ``adjustment`` ``2 Lambda`` the test adds to ``matrix``, and ``dof`` (of a jackknife; null
+    otherwise). ``{}`` when there is no uncertainty (a closed
+    form) or the value is not a calibration."""
+    if _pose_level(calibration) is None or calibration.covariance_X is None:
         return {}
     C, full = covariance_12(calibration)
-    kind = calibration.uncertainty.kind if calibration.uncertainty is not None else None
+    u = _pose_level(calibration).uncertainty  # type: ignore[union-attr]
+    dof = _jackknife_dof(calibration)
+    E, adjustment = _noise_terms(calibration, C)
     return {
         "covariance": {
             "parameters": list(COVARIANCE_PARAMETERS),
             "units": "rad, m",
-            "kind": kind,
+            "kind": u.kind if u is not None else None,
             "correlations": "full" if full else "within X and within Y",
-            "matrix": [[None if np.isnan(v) else float(v) for v in row] for row in C],
+            "matrix": _listed(C),
+            "perturbations": [_listed(M) for M in E],
+            "adjustment": _listed(adjustment),
+            "dof": None if np.isinf(dof) else dof,
         }
     }
 
@@ -234,13 +417,13 @@ def covariance_dict(calibration: Any) -> dict[str, Any]:
 # the two sides
 
 
-def _side(value: Calibration | Mapping[str, Any], name: str) -> _Side:
-    if isinstance(value, Calibration):
+def _side(value: Any, name: str) -> _Side:
+    cal = _pose_level(value)
+    if cal is not None:  # a Calibration, or an image calibration (its own covariance)
         C, full = covariance_12(value)
-        frames = (value.frames.of_X(value.setup), value.frames.of_Y(value.setup))
-        return _Side(name, value.setup, value.X, value.Y, frames, C, full)
-    if hasattr(value, "calibration") and isinstance(value.calibration, Calibration):
-        return _side(value.calibration, name)  # an image calibration: its pose-level part
+        frames = (cal.frames.of_X(cal.setup), cal.frames.of_Y(cal.setup))
+        (E, adjustment), dof = _noise_terms(value, C), _jackknife_dof(value)
+        return _Side(name, cal.setup, value.X, value.Y, frames, C + adjustment, full, E, dof)
     if isinstance(value, Mapping):
         return _side_from_dict(value, name)
     raise InputError(
@@ -297,6 +480,22 @@ def _side_from_dict(d: Mapping[str, Any], name: str) -> _Side:
     if isinstance(cov, Mapping) and "matrix" in cov:
         C = _matrix(cov["matrix"], (12, 12), f"{name}: covariance.matrix")
         full = cov.get("correlations", "full") == "full"
+        E = np.array(
+            [
+                _matrix(M, (12, 12), f"{name}: covariance.perturbations[{j}]")
+                for j, M in enumerate(cov.get("perturbations") or [])
+            ]
+        ).reshape(-1, 12, 12)
+        dof = cov.get("dof")
+        if dof is not None and not (isinstance(dof, (int, float)) and dof > 0):
+            raise InputError(f"{name}: covariance.dof must be a positive number; got {dof!r}")
+        E = np.where(np.isnan(E), 0.0, E)
+        if cov.get("adjustment") is not None:
+            adjustment = _matrix(cov["adjustment"], (12, 12), f"{name}: covariance.adjustment")
+            C = C + np.where(np.isnan(adjustment), 0.0, adjustment)
+        return _Side(
+            name, str(setup), X, Y, (fx, fy), C, full, E, float("inf") if dof is None else dof
+        )
     else:
         C = np.zeros((12, 12))
         C[:6, :6] = _diagonal(d["X"], "X", name)
@@ -311,21 +510,85 @@ def _side_from_dict(d: Mapping[str, Any], name: str) -> _Side:
 # the test
 
 
-def _change(which: str, d: Array, C: Array, index: slice) -> Change:
+def _moments(B: Array, sides: tuple[_Side, ...], sub: Any) -> tuple[float, float]:
+    """``a = E[(tr D)^2]`` and ``b = E[tr D^2]`` of the whitened error ``D`` of the summed
+    covariance (module docstring), ``B`` the whitening (``B^T C B = I``) and ``sub`` the
+    restriction of a (12, 12) matrix to the tested components."""
+    a = b = 0.0
+    for side in sides:
+        for E in side.perturbations:
+            P = B.T @ sub(E) @ B
+            a += float(np.trace(P)) ** 2
+            b += float(np.sum(P * P))
+        if np.isfinite(side.dof):
+            Q = B.T @ sub(np.where(np.isnan(side.covariance), 0.0, side.covariance)) @ B
+            q2 = float(np.sum(Q * Q))
+            a += 2.0 * q2 / side.dof
+            b += (float(np.trace(Q)) ** 2 + q2) / side.dof
+    return a, b
+
+
+def _law(k: int, a: float, b: float) -> tuple[float, float]:
+    """``(m, lambda)`` of ``T ~ lambda k F(k, m)`` from ``a = E[(tr D)^2]`` and ``b = E[tr D^2]``
+    (module docstring): Kenward and Roger's moment match, exact for Hotelling's T^2 and for a
+    scalar variance's F; ``m = inf`` (the chi-square law) when there is no uncertainty."""
+    if b <= 1e-12 * k:
+        return float("inf"), 1.0
+    B = (a + 6.0 * b) / (2.0 * k)
+    g = ((k + 1.0) * a - (k + 4.0) * b) / ((k + 2.0) * b)
+    den = 3.0 * k + 2.0 * (1.0 - g)
+    c1, c2, c3 = g / den, (k - g) / den, (k + 2.0 - g) / den
+    if b >= k or c2 * B >= 1.0 or c3 * B >= 1.0:  # beyond the expansion: no law (NaN)
+        return float("nan"), float("nan")
+    mean = 1.0 / (1.0 - b / k)
+    var = 2.0 / k * (1.0 + c1 * B) / ((1.0 - c2 * B) ** 2 * (1.0 - c3 * B))
+    rho = var / (2.0 * mean**2)
+    if k * rho - 1.0 <= 1e-12:
+        return float("inf"), mean
+    m = 4.0 + (k + 2.0) / (k * rho - 1.0)
+    return m, mean * (m - 2.0) / m
+
+
+def _sigma(p: float) -> float:
+    """The two-sided normal deviate of a p-value."""
     from scipy import stats
 
+    return float(stats.norm.isf(p / 2.0)) if p > 0 else float("inf")
+
+
+def _bonferroni(total: Change, X: Change, Y: Change) -> Change:
+    """The joint test as Bonferroni's combination of X's and Y's, ``p = min(1, 2 min(p_X,
+    p_Y))`` (valid whatever their dependence), for covariances too uncertain for the joint law."""
+    p = min(1.0, 2.0 * min(X.p_value, Y.p_value))
+    return replace(total, p_value=p, sigma=_sigma(p))
+
+
+def _change(which: str, d: Array, sides: tuple[_Side, _Side], index: slice) -> Change:
+    from scipy import stats
+
+    C = sides[0].covariance + sides[1].covariance
     dd, CC = d[index], C[index, index]
     ok = ~np.isnan(np.diag(CC))
     dd, CC = dd[ok], CC[np.ix_(ok, ok)]
+    m, lam = float("inf"), 1.0
     if len(dd):
         s = np.sqrt(np.maximum(np.diag(CC), 1e-300))
         w, V = np.linalg.eigh(CC / np.outer(s, s))
         keep = w > 1e-9 * max(float(w[-1]), 1e-300)
-        z = V[:, keep].T @ (dd / s)
-        statistic, dof = float(np.sum(z**2 / w[keep])), int(keep.sum())
+        B = V[:, keep] / np.sqrt(w[keep]) / s[:, None]  # z = B^T d, B^T CC B = I
+        z = B.T @ dd
+        statistic, dof = float(np.sum(z**2)), int(keep.sum())
+        m, lam = _law(dof, *_moments(B, sides, lambda M: M[index, index][np.ix_(ok, ok)]))
     else:
         statistic, dof = 0.0, 0
-    p = float(stats.chi2.sf(statistic, dof)) if dof else 1.0
+    if not dof:
+        p = 1.0
+    elif np.isnan(m):
+        p = float("nan")
+    elif np.isinf(m):
+        p = float(stats.chi2.sf(statistic / lam, dof))
+    else:
+        p = float(stats.f.sf(statistic / (lam * dof), dof, m))
     full = d[index]
     rot = [full[i : i + 3] for i in range(0, len(full), 6)]
     trans = [full[i + 3 : i + 6] for i in range(0, len(full), 6)]
@@ -338,7 +601,9 @@ def _change(which: str, d: Array, C: Array, index: slice) -> Change:
         statistic=statistic,
         dof=dof,
         p_value=p,
-        sigma=float(stats.norm.isf(p / 2.0)) if p > 0 else float("inf"),
+        sigma=_sigma(p),
+        denominator_dof=m,
+        scale=lam,
     )
 
 
@@ -415,11 +680,24 @@ def compare(
     undetermined = [COVARIANCE_PARAMETERS[i] for i in np.flatnonzero(np.isnan(np.diag(C)))]
     if undetermined:
         notes.append(f"left out (not determined by the motions): {', '.join(undetermined)}")
+    total = _change("X and Y", d, (a, b), slice(0, 12))
+    X, Y = _change("X", d, (a, b), slice(0, 6)), _change("Y", d, (a, b), slice(6, 12))
+    if np.isnan(X.p_value) or np.isnan(Y.p_value):
+        raise InputError(
+            "the covariances are too uncertain for a test (a jackknife over too few views): "
+            "calibrate on more poses or images"
+        )
+    if np.isnan(total.p_value):
+        total = _bonferroni(total, X, Y)
+        notes.append(
+            "the covariances are too uncertain (a jackknife over few views) for the joint law "
+            "of 12 components: the joint p-value is Bonferroni's of X's and Y's"
+        )
     return Comparison(
         setup=a.setup,
-        total=_change("X and Y", d, C, slice(0, 12)),
-        X=_change("X", d, C, slice(0, 6)),
-        Y=_change("Y", d, C, slice(6, 12)),
+        total=total,
+        X=X,
+        Y=Y,
         alpha=float(alpha),
         camera="X" if a.setup == "eye-in-hand" else "Y",
         notes=tuple(notes),
