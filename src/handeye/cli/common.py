@@ -420,6 +420,10 @@ def deliver(
 ) -> int:
     """Write the outputs (:func:`write_outputs`), then print the result as JSON (``--json``) or
     the calibration's summary (and ``more`` of it) with the files written; exit code 0."""
+    if "covariance" not in result:  # images, streams: the 12x12 that handeye compare reads
+        from handeye.compare import covariance_dict
+
+        result.update(covariance_dict(calibration))
     written = write_outputs(
         result, calibration, output=args.output, report=args.report, exports=exports, images=images
     )
