@@ -181,3 +181,48 @@ def test_the_benchmark_runs():
 
     out = run_benchmark("planning.py", "--smoke")
     assert "5 + 10 planned" in out and "Planner time for 10 poses" in out, out
+
+
+def test_the_exchange_never_worsens_the_greedy_design(data):
+    from handeye.planning import _exchange, _greedy, _prior
+
+    cal = handeye.calibrate(data.T_base_gripper[:5], data.T_cam_target[:5])
+    M0 = information(
+        cal.T_base_gripper, cal.T_cam_target, cal.X, cal.Y, setup=cal.setup, noise=cal.noise.model
+    )
+    G, C = _candidates(
+        400, np.random.default_rng(4), ViewConstraints(), cal.X, cal.Y, cal.setup, None, None
+    )
+    F = pose_information(G, C, cal.X, cal.Y, cal.setup, cal.noise.model)
+    prior = _prior(30.0, 0.5)
+
+    def value(chosen, criterion):
+        M = M0 + sum(F[j] @ F[j].T for j in chosen)
+        CX = np.linalg.inv(M + prior)[:6, :6] * np.outer(*[np.r_[np.full(3, 0.55), np.ones(3)]] * 2)
+        return np.linalg.slogdet(M + prior)[1] if criterion == "D" else -np.trace(CX)
+
+    for criterion in ("D", "AX"):
+        greedy = _greedy(M0, F, 6, criterion, 0.55, prior)
+        swapped = _exchange(M0, F, greedy, criterion, 0.55, prior)
+        assert len(set(swapped)) == 6
+        assert value(swapped, criterion) >= value(greedy, criterion) - 1e-9
+
+
+def test_candidates_on_the_edges_and_the_new_options(data):
+    from handeye.planning import _views
+
+    c = ViewConstraints(distance_m=(0.3, 0.7), tilt_deg=(10.0, 35.0), roll_deg=90.0)
+    V = _views(500, np.random.default_rng(0), c, edges=1.0)
+    eye = V[:, :3, 3]
+    distance = np.linalg.norm(eye, axis=1)
+    tilt = np.degrees(np.arccos(eye[:, 2] / distance))
+    np.testing.assert_allclose(tilt, 35.0, atol=1e-9)
+    assert set(np.round(distance, 9)) == {0.3, 0.7}
+    uniform = _views(500, np.random.default_rng(0), c)
+    t = np.degrees(np.arccos(uniform[:, 2, 3] / np.linalg.norm(uniform[:, :3, 3], axis=1)))
+    assert t.min() >= 10.0 - 1e-9 and t.max() <= 35.0 + 1e-9 and np.ptp(t) > 20.0
+    cal = handeye.calibrate(data.T_base_gripper[:5], data.T_cam_target[:5])
+    p = handeye.plan(calibration=cal, n_poses=4, criterion="AX", exchange=True, edges=0.5, rng=0)
+    assert p.criterion == "AX" and len(p.T_base_gripper) == 4
+    with pytest.raises(handeye.InputError, match="edges must be a fraction"):
+        handeye.plan(calibration=cal, edges=1.5)

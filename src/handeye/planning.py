@@ -29,9 +29,16 @@ each the candidate that most improves the criterion given the information so far
   F)`` (the matrix determinant lemma): the volume of the joint confidence region of X and Y;
 - ``"DX"`` (D-optimal on X alone, Ds-optimal): the smallest ``log det`` of the covariance of
   X after the pose (Y marginalised; Woodbury update of ``M^-1``);
+- ``"AX"`` (A-optimal on X): the smallest trace of the covariance of X after the pose, its
+  rotation scaled by ``lever_m`` as for ``"worst"``: the mean squared error of X;
 - ``"worst"``: the smallest largest eigenvalue of the covariance of X after the pose (Woodbury
   update), its rotation scaled by ``lever_m`` (a rotation error seen as the displacement it
   causes at the camera-target distance), so the worst direction of X, in metres.
+
+Optionally (``exchange``) Fedorov's exchange follows: each chosen pose in turn is replaced by
+the candidate best given the others while that improves the criterion. Optimal designs sit on
+the boundary of the design space, so a fraction ``edges`` of the candidates may be drawn on the
+constraints' edges (the largest tilt, the nearest or farthest distance, the roll limit).
 
 Greedy selection is not the exact optimum of the subset problem (NP-hard), but ``log det`` is
 submodular, so the greedy design is within ``1 - 1/e`` of the optimal gain; docs/benchmarks.md
@@ -59,6 +66,7 @@ from handeye.geometry.se3 import RandomLike, _rng, transform_inverse
 from handeye.result import Calibration
 
 __all__ = [
+    "CRITERIA",
     "Hint",
     "Plan",
     "ViewConstraints",
@@ -69,8 +77,14 @@ __all__ = [
 ]
 
 Array = NDArray[np.float64]
-Criterion = Literal["D", "DX", "worst"]
+Criterion = Literal["D", "DX", "AX", "worst"]
+CRITERIA: tuple[str, ...] = ("D", "DX", "AX", "worst")
 Feasible = Callable[[Array], NDArray[np.bool_]]
+
+#: The search's defaults: Fedorov's exchange after the greedy choice, and the fraction of the
+#: candidates drawn on the constraints' edges (docs/benchmarks.md, "Plan, compare, batch").
+PLAN_EXCHANGE = False
+PLAN_EDGES = 0.0
 
 #: The noise assumed for a first plan, without recorded poses: robot 0.02 deg / 0.2 mm, camera
 #: 0.05 deg / 0.5 mm (PnP on a board), 1-sigma per axis.
@@ -270,23 +284,32 @@ def _sigmas(M: Array) -> Array:
 # candidates
 
 
-def _views(n: int, gen: np.random.Generator, c: ViewConstraints) -> Array:
-    """``T_target_cam`` (n, 4, 4) of candidate views (module docstring); uniform on the cap."""
+def _views(n: int, gen: np.random.Generator, c: ViewConstraints, edges: float = 0.0) -> Array:
+    """``T_target_cam`` (n, 4, 4) of candidate views (module docstring); uniform on the cap,
+    except a fraction ``edges`` on the constraints' edges (the largest tilt, the nearest or
+    farthest distance, a roll at its limit when it has one): optimal designs sit there."""
     ca, cb = np.cos(np.radians(c.tilt_deg))
     tilt = np.arccos(gen.uniform(cb, ca, n))
     azimuth = gen.uniform(-np.pi, np.pi, n)
-    eye = gen.uniform(*c.distance_m, n)[:, None] * np.stack(
+    distance = gen.uniform(*c.distance_m, n)
+    aim = gen.normal(0.0, c.aim_m, (n, 3)) * [1.0, 1.0, 0.0]
+    roll_angle = gen.uniform(-1.0, 1.0, n) * np.radians(c.roll_deg)
+    if edges > 0.0:
+        edge = gen.random(n) < edges
+        tilt = np.where(edge, np.radians(c.tilt_deg[1]), tilt)
+        distance = np.where(edge, np.where(gen.random(n) < 0.5, *c.distance_m), distance)
+        if c.roll_deg < 180.0:
+            side = np.where(gen.random(n) < 0.5, -1.0, 1.0) * np.radians(c.roll_deg)
+            roll_angle = np.where(edge, side, roll_angle)
+    eye = distance[:, None] * np.stack(
         [np.sin(tilt) * np.cos(azimuth), np.sin(tilt) * np.sin(azimuth), np.cos(tilt)], -1
     )
-    aim = gen.normal(0.0, c.aim_m, (n, 3)) * [1.0, 1.0, 0.0]
     z = aim - eye
     z /= np.linalg.norm(z, axis=-1, keepdims=True)
     x = np.cross([0.0, -1.0, 0.0], z)
     x /= np.linalg.norm(x, axis=-1, keepdims=True)
     R = np.stack([x, np.cross(z, x), z], axis=-1)
-    roll = matrix_from_rotvec(
-        np.outer(gen.uniform(-1.0, 1.0, n) * np.radians(c.roll_deg), [0.0, 0.0, 1.0])
-    )
+    roll = matrix_from_rotvec(np.outer(roll_angle, [0.0, 0.0, 1.0]))
     return transform_from(R @ roll, eye)
 
 
@@ -299,9 +322,10 @@ def _candidates(
     setup: str,
     recorded: Array | None,
     feasible: Feasible | None,
+    edges: float = 0.0,
 ) -> tuple[Array, Array]:
     """Candidate gripper poses within the constraints and the camera poses they give."""
-    V = _views(n, gen, c)
+    V = _views(n, gen, c, edges)
     C = transform_inverse(V)
     G = (Y @ V if setup == "eye-in-hand" else Y @ C) @ transform_inverse(X)
     keep = np.ones(n, dtype=bool)
@@ -352,25 +376,77 @@ def _scores(M: Array, F: Array, criterion: Criterion, lever_m: float) -> Array:
         return -np.asarray(np.linalg.slogdet(C[:, :6, :6])[1], dtype=np.float64)
     w = np.r_[np.full(3, lever_m), np.ones(3)]
     CX = C[:, :6, :6] * np.outer(w, w)
+    if criterion == "AX":
+        return -np.asarray(np.trace(CX, axis1=1, axis2=2), dtype=np.float64)
     return -np.asarray(np.linalg.eigvalsh(CX)[:, -1], dtype=np.float64)
 
 
 def _greedy(
-    M0: Array, F: Array, k: int, criterion: Criterion, lever_m: float, prior: Array
-) -> tuple[list[int], list[Array]]:
-    """Indices of ``k`` candidates chosen one at a time, and the information after each."""
-    M = M0.copy()
-    chosen: list[int] = []
-    infos = []
+    M0: Array,
+    F: Array,
+    k: int,
+    criterion: Criterion,
+    lever_m: float,
+    prior: Array,
+    chosen: list[int] | None = None,
+) -> list[int]:
+    """Indices of ``k`` candidates chosen one at a time (each the best given those before),
+    continuing from ``chosen``."""
+    chosen = [] if chosen is None else list(chosen)
+    M = M0 + sum((F[j] @ F[j].T for j in chosen), np.zeros_like(M0))
     free = np.ones(len(F), dtype=bool)
-    for _ in range(min(k, len(F))):
+    free[chosen] = False
+    while len(chosen) < min(k, len(F)):
         idx = np.flatnonzero(free)
         best = idx[int(np.argmax(_scores(M + prior, F[idx], criterion, lever_m)))]
         M = M + F[best] @ F[best].T
         free[best] = False
         chosen.append(int(best))
-        infos.append(M.copy())
-    return chosen, infos
+    return chosen
+
+
+def _exchange(
+    M0: Array,
+    F: Array,
+    chosen: list[int],
+    criterion: Criterion,
+    lever_m: float,
+    prior: Array,
+    passes: int = 3,
+) -> list[int]:
+    """Fedorov's exchange after the greedy design: each chosen pose in turn is replaced by the
+    candidate that is best given all the others, while that improves the criterion (a pass
+    changes nothing: stop). The criterion never gets worse; the order stays the greedy one."""
+    chosen = list(chosen)
+    M = M0 + sum((F[j] @ F[j].T for j in chosen), np.zeros_like(M0))
+    for _ in range(passes):
+        changed = False
+        for pos in range(len(chosen)):
+            j = chosen[pos]
+            M_rest = M - F[j] @ F[j].T
+            taken = np.zeros(len(F), dtype=bool)
+            taken[chosen] = True
+            taken[j] = False
+            idx = np.flatnonzero(~taken)
+            scores = _scores(M_rest + prior, F[idx], criterion, lever_m)
+            best = int(idx[int(np.argmax(scores))])
+            current = float(scores[int(np.flatnonzero(idx == j)[0])])
+            if best != j and float(np.max(scores)) > current + 1e-12 * max(abs(current), 1.0):
+                chosen[pos] = best
+                M = M_rest + F[best] @ F[best].T
+                changed = True
+        if not changed:
+            break
+    return chosen
+
+
+def _infos(M0: Array, F: Array, chosen: list[int]) -> list[Array]:
+    """The information after each of the chosen poses, in order."""
+    out, M = [], M0.copy()
+    for j in chosen:
+        M = M + F[j] @ F[j].T
+        out.append(M.copy())
+    return out
 
 
 def _start(
@@ -445,6 +521,8 @@ def plan(
     lever_m: float | None = None,
     prior_rotation_deg: float = 30.0,
     prior_translation_m: float = 0.5,
+    exchange: bool = PLAN_EXCHANGE,
+    edges: float = PLAN_EDGES,
     rng: RandomLike = 0,
 ) -> Plan:
     """Propose the next ``n_poses`` robot poses that most reduce the uncertainty of X and Y
@@ -460,8 +538,8 @@ def plan(
         Without recorded poses: the setup and the nominal X and Y (default
         :func:`nominal_geometry`) and noise (default :data:`DEFAULT_NOISE`).
     criterion:
-        ``"D"`` (D-optimal on X and Y), ``"DX"`` (on X alone) or ``"worst"`` (the worst
-        direction of X).
+        ``"D"`` (D-optimal on X and Y), ``"DX"`` (on X alone), ``"AX"`` (A-optimal on X) or
+        ``"worst"`` (the worst direction of X).
     constraints:
         The view, workspace and rotation constraints (:class:`ViewConstraints`).
     feasible:
@@ -476,6 +554,10 @@ def plan(
         The rotation's lever for ``"worst"`` (default the middle of the distance range).
     prior_rotation_deg, prior_translation_m:
         The weak prior that makes the criterion defined before X and Y are determined.
+    exchange:
+        Fedorov's exchange after the greedy choice (module docstring).
+    edges:
+        The fraction of candidates drawn on the constraints' edges (module docstring).
     rng:
         Seed or generator of the candidates.
 
@@ -492,15 +574,17 @@ def plan(
     start = time.perf_counter()
     if n_poses < 1:
         raise InputError(f"n_poses must be at least 1; got {n_poses}")
-    if criterion not in ("D", "DX", "worst"):
-        raise InputError(f"unknown criterion {criterion!r}; expected 'D', 'DX' or 'worst'")
+    if criterion not in CRITERIA:
+        raise InputError(f"unknown criterion {criterion!r}; expected one of: {', '.join(CRITERIA)}")
     if target is not None and not (target[0] > 0 and target[1] > 0):
         raise InputError(f"target sigma must be > 0 deg and > 0 mm; got {target}")
     c = ViewConstraints() if constraints is None else constraints
     X_, Y_, model, M0, recorded, setup_ = _start(
         T_base_gripper, T_cam_target, calibration, setup, X, Y, noise
     )
-    G, C = _candidates(candidates, _rng(rng), c, X_, Y_, setup_, recorded, feasible)
+    if not 0.0 <= edges <= 1.0:
+        raise InputError(f"edges must be a fraction within 0-1; got {edges}")
+    G, C = _candidates(candidates, _rng(rng), c, X_, Y_, setup_, recorded, feasible, edges)
     if len(G) < n_poses:
         raise InputError(
             f"only {len(G)} of {candidates} candidate poses satisfy the constraints (view, "
@@ -510,7 +594,11 @@ def plan(
     lever = float(np.mean(c.distance_m)) if lever_m is None else lever_m
     prior = _prior(prior_rotation_deg, prior_translation_m)
     k = max(n_poses, max_poses if target is not None else 0)
-    chosen, infos = _greedy(M0, F, k, criterion, lever, prior)
+    chosen = _greedy(M0, F, n_poses, criterion, lever, prior)
+    if exchange:
+        chosen = _exchange(M0, F, chosen, criterion, lever, prior)
+    chosen = _greedy(M0, F, k, criterion, lever, prior, chosen)  # on to the target
+    infos = _infos(M0, F, chosen)
     sd = np.array([_sigmas(M) for M in [M0, *infos]])
     rot, trans = np.degrees(sd[:, 0:3]), 1e3 * sd[:, 3:6]
     needed = None
