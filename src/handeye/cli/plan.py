@@ -11,6 +11,7 @@ import numpy as np
 from handeye.cli.common import add_input_arguments, check_outputs, positive_int, read_inputs
 from handeye.errors import InputError
 from handeye.motions import SETUPS
+from handeye.planning import CRITERIA, PLAN_EDGES, PLAN_EXCHANGE
 
 EXAMPLES = """\
 examples:
@@ -19,6 +20,11 @@ examples:
   handeye plan --setup eye-in-hand --fixed-at 0.6,0.1,0.0 --poses 12 -o first_poses.csv
   handeye plan --robot r.csv --camera c.csv --poses 8 --workspace 0.2,-0.4,0.1,0.8,0.4,0.7 \\
                --max-rotation 60 --criterion worst -o next.tum
+  handeye plan --robot r.csv --camera c.csv --urdf ur5e.urdf --tip tool0 -o next.csv
+
+With --urdf (the optional extra 'urdf'), only poses the arm's inverse kinematics reaches within
+its joint limits are proposed: the chain from --base (default the URDF's root link) to --tip,
+the robot poses being those of --tip in --base.
 
 Without --robot/--camera: a first plan from the nominal geometry (eye-in-hand: the camera on the
 flange looking along its z, the target on the table at --fixed-at; eye-to-hand: the target on
@@ -62,10 +68,24 @@ def add_parser(commands: Any) -> None:
     p.add_argument("-o", "--output", metavar="FILE", help="the proposed robot poses (any format)")
     p.add_argument(
         "--criterion",
-        choices=("D", "DX", "worst"),
+        choices=CRITERIA,
         default="D",
-        help="D-optimal on X and Y (D), on X alone (DX), or the worst direction of X (worst)",
+        help="D-optimal on X and Y (D), on X alone (DX), A-optimal on X (AX: the trace of its "
+        "covariance, rotations at the lever of the mean distance), or the worst direction of "
+        "X (worst)",
     )
+    p.add_argument(
+        "--exchange", action=argparse.BooleanOptionalAction, default=PLAN_EXCHANGE,
+        help="Fedorov's exchange after the greedy choice (default "
+        f"{'on' if PLAN_EXCHANGE else 'off'})",
+    )  # fmt: skip
+    p.add_argument(
+        "--edges", type=float, default=PLAN_EDGES, metavar="FRACTION",
+        help=f"fraction of candidates on the constraints' edges ({PLAN_EDGES:g})",
+    )  # fmt: skip
+    p.add_argument("--urdf", metavar="FILE", help="the arm's URDF: keep the poses it reaches")
+    p.add_argument("--tip", metavar="LINK", help="with --urdf: the link of the robot poses")
+    p.add_argument("--base", metavar="LINK", help="with --urdf: the base link (the root)")
     p.add_argument(
         "--distance", type=_floats(2, "--distance"), default=(0.3, 0.8), metavar="MIN,MAX",
         help="camera-target distance range, metres (0.3,0.8)",
@@ -116,6 +136,9 @@ def run(args: argparse.Namespace) -> int:
     common: dict[str, Any] = dict(
         n_poses=args.poses,
         criterion=args.criterion,
+        exchange=args.exchange,
+        edges=args.edges,
+        feasible=_feasible(args),
         constraints=constraints,
         target=args.target_sigma,
         candidates=args.candidates,
@@ -145,6 +168,19 @@ def run(args: argparse.Namespace) -> int:
         if args.output:
             print(f"  wrote {args.output}")
     return 0
+
+
+def _feasible(args: argparse.Namespace) -> Any:
+    """The arm's reachability from ``--urdf`` (None without it)."""
+    if args.urdf is None:
+        if args.tip or args.base:
+            raise InputError("--tip and --base go with --urdf FILE")
+        return None
+    if not args.tip:
+        raise InputError("--urdf needs --tip LINK: the link whose poses the robot reports")
+    from handeye.sim.urdf import load_urdf, reachable
+
+    return reachable(load_urdf(args.urdf, args.tip, args.base), rng=args.seed)
 
 
 def _json(value: dict[str, Any]) -> str:
