@@ -41,7 +41,7 @@ import handeye  # noqa: E402
 from accuracy import run_trials  # noqa: E402
 from handeye.errors import HandEyeError  # noqa: E402
 from handeye.geometry import rotvec_from_matrix, transform_inverse  # noqa: E402
-from handeye.planning import ViewConstraints, _candidates  # noqa: E402
+from handeye.planning import CRITERIA, ViewConstraints, _candidates  # noqa: E402
 from handeye.sim import add_noise  # noqa: E402
 from handeye.sim.arms import ARMS, ArmErrors, inverse, sag, simulate_arm  # noqa: E402
 
@@ -86,7 +86,7 @@ def monte_carlo(data, arm, q: np.ndarray, draws: int, seed: int) -> np.ndarray:
 
 
 def trial(task: tuple) -> dict | None:
-    seed, draws, errors, criterion = task
+    seed, draws, errors, criterion, exchange, edges = task
     arm = ARMS[list(ARMS)[seed % len(ARMS)]]
     setup = "eye-in-hand" if seed % 2 == 0 else "eye-to-hand"
     data = simulate_arm(
@@ -115,13 +115,16 @@ def trial(task: tuple) -> dict | None:
             constraints=CONSTRAINTS,
             feasible=feasible,
             criterion=criterion,
+            exchange=exchange,
+            edges=edges,
             rng=seed,
         )
     except HandEyeError:
         return None
     seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
     start, cpu_no_ik = time.perf_counter(), time.process_time()
-    handeye.plan(calibration=cal0, n_poses=N_PLANNED, constraints=CONSTRAINTS, rng=seed)
+    handeye.plan(calibration=cal0, n_poses=N_PLANNED, constraints=CONSTRAINTS, rng=seed,
+                 criterion=criterion, exchange=exchange, edges=edges)  # fmt: skip
     seconds_no_ik, cpu_no_ik = time.perf_counter() - start, time.process_time() - cpu_no_ik
     G_pool, _ = _candidates(2000, np.random.default_rng(seed + 1), CONSTRAINTS, cal0.X, cal0.Y,
                             setup, cal0.T_base_gripper, feasible)  # fmt: skip
@@ -159,6 +162,8 @@ def trial(task: tuple) -> dict | None:
         "predicted_rot_deg": float(np.linalg.norm(p.sigma_rotation_deg[-1])),
         "predicted_trans_mm": float(np.linalg.norm(p.sigma_translation_mm[-1])),
         "reached": int(ok_plan.sum()),
+        "adequacy": cal0.uncertainty.statistic,  # the 5 poses' tr(S C_jack) / p
+        "jackknife": cal0.uncertainty.kind == "jackknife",
     }
 
 
@@ -191,6 +196,23 @@ def report(rows: list[dict], asked: int, draws: int) -> None:
             f"| {'rotation' if part == 'rot' else 'translation'} | {np.median(r):.3f} | "
             f"{pooled:.3f} | {np.mean(np.abs(r - 1) <= 0.2):.0%} |"
         )
+    T, jack = col("adequacy"), col("jackknife")
+    print(
+        "\n| predicted / measured, the prediction inflated by the 5 poses' adequacy statistic T "
+        f"(jackknife in {np.mean(jack):.0%} of the rigs) | rotation, median | rotation, "
+        "within 20% | translation, median | translation, within 20% |"
+    )
+    print("|---|---|---|---|---|")
+    for label, factor in (
+        ("none", np.ones(len(T))),
+        ("sqrt(T) where the result is a jackknife", np.where(jack, np.sqrt(T), 1.0)),
+        ("sqrt(max(T, 1)) always", np.sqrt(np.maximum(T, 1.0))),
+    ):
+        cells = []
+        for part, unit in (("rot", "deg"), ("trans", "mm")):
+            r = factor * col(f"predicted_{part}_{unit}") / col(f"planned_{part}_{unit}")
+            cells += [f"{np.median(r):.3f}", f"{np.mean(np.abs(r - 1) <= 0.2):.0%}"]
+        print(f"| {label} | " + " | ".join(cells) + " |")
     s, s0, c, c0 = col("seconds"), col("seconds_no_ik"), col("cpu"), col("cpu_no_ik")
     print(f"\nPlanner time for 10 poses (2000 candidates), CPU (wall on a shared machine): "
           f"with the inverse-kinematics filter median {np.median(c):.3f} s, max {np.max(c):.3f} s "
@@ -210,15 +232,21 @@ def main() -> None:
     parser.add_argument("--draws", type=int, default=10)
     parser.add_argument("--processes", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--errors", choices=tuple(ERRORS), default="realistic")
-    parser.add_argument("--criterion", choices=("D", "DX", "worst"), default="D")
+    parser.add_argument("--criterion", choices=CRITERIA, default="D")
+    parser.add_argument("--exchange", action=argparse.BooleanOptionalAction, default=True,
+                        help="Fedorov's exchange after the greedy choice (default on)")  # fmt: skip
+    parser.add_argument("--edges", type=float, default=0.5,
+                        help="fraction of candidates on the constraints' edges (0.5)")  # fmt: skip
     parser.add_argument("--smoke", action="store_true", help="2 rigs, 2 draws, one process")
     args = parser.parse_args()
     rigs, draws = (2, 2) if args.smoke else (args.rigs, args.draws)
     processes = 1 if args.smoke else args.processes
     start = time.perf_counter()
-    tasks = [(s, draws, args.errors, args.criterion) for s in range(rigs)]
+    tasks = [(s, draws, args.errors, args.criterion, args.exchange, args.edges)
+             for s in range(rigs)]  # fmt: skip
     rows = [r for r in run_trials(trial, tasks, processes, "planning") if r is not None]
-    print(f"\nArm errors: {args.errors} ({ERRORS[args.errors]}); criterion {args.criterion}.")
+    print(f"\nArm errors: {args.errors} ({ERRORS[args.errors]}); criterion {args.criterion}, "
+          f"exchange {args.exchange}, edges {args.edges}.")  # fmt: skip
     report(rows, rigs, draws)
     print(f"\n{time.perf_counter() - start:.0f} s on {processes} processes")
 
