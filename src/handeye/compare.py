@@ -183,14 +183,13 @@ class Comparison:
                 f"the {what} ({key}) moved by {c.translation_mm:.2f} mm and "
                 f"{c.rotation_deg:.3f} deg, {c.sigma:.1f} sigma (p = {c.p_value:.2g})"
             )
+        t = self.total
+        law = f", F law with {t.denominator_dof:.0f}" if np.isfinite(t.denominator_dof) else ""
+        figures = f"chi2 = {t.statistic:.1f}, {t.dof} dof{law}, p = {t.p_value:.2g}"
         verdict = (
-            f"MOVED: the difference exceeds the uncertainties (chi2 = {self.total.statistic:.1f}, "
-            f"{self.total.dof} dof, p = {self.total.p_value:.2g} < {self.alpha:g})"
+            f"MOVED: the difference exceeds the uncertainties ({figures} < {self.alpha:g})"
             if self.moved
-            else (
-                f"same rig: the difference is within the uncertainties (chi2 = "
-                f"{self.total.statistic:.1f}, {self.total.dof} dof, p = {self.total.p_value:.2g})"
-            )
+            else f"same rig: the difference is within the uncertainties ({figures})"
         )
         return "; ".join(parts) + ". " + verdict
 
