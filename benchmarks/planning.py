@@ -126,13 +126,19 @@ def trial(task: tuple) -> dict | None:
     handeye.plan(calibration=cal0, n_poses=N_PLANNED, constraints=CONSTRAINTS, rng=seed,
                  criterion=criterion, exchange=exchange, edges=edges)  # fmt: skip
     seconds_no_ik, cpu_no_ik = time.perf_counter() - start, time.process_time() - cpu_no_ik
+    # the random designs have their own generator: the same for every criterion (paired)
+    other = np.random.default_rng(50_000 + seed)
+
+    def feasible_random(G: np.ndarray) -> np.ndarray:
+        return inverse(arm, G, rng=other)[1]
+
     G_pool, _ = _candidates(2000, np.random.default_rng(seed + 1), CONSTRAINTS, cal0.X, cal0.Y,
-                            setup, cal0.T_base_gripper, feasible)  # fmt: skip
+                            setup, cal0.T_base_gripper, feasible_random)  # fmt: skip
     if len(G_pool) < N_RANDOM:
         return None
-    G_random = G_pool[gen.choice(len(G_pool), N_RANDOM, replace=False)]
+    G_random = G_pool[other.choice(len(G_pool), N_RANDOM, replace=False)]
     q_plan, ok_plan = inverse(arm, p.T_base_gripper, rng=gen)
-    q_rand, ok_rand = inverse(arm, G_random, rng=gen)
+    q_rand, ok_rand = inverse(arm, G_random, rng=other)
     q_rand = q_rand[ok_rand]
     q_plan = np.vstack([data.joints, q_plan[ok_plan]])
     q_rand10 = np.vstack([data.joints, q_rand[:N_PLANNED]])
@@ -147,6 +153,7 @@ def trial(task: tuple) -> dict | None:
         return float(np.sqrt(np.mean(np.sum(e[:, part] ** 2, axis=1))))
 
     return {
+        "seed": seed,
         "arm": arm.name,
         "setup": setup,
         "seconds": seconds,
@@ -163,7 +170,7 @@ def trial(task: tuple) -> dict | None:
         "predicted_trans_mm": float(np.linalg.norm(p.sigma_translation_mm[-1])),
         "reached": int(ok_plan.sum()),
         "adequacy": cal0.uncertainty.statistic,  # the 5 poses' tr(S C_jack) / p
-        "jackknife": cal0.uncertainty.kind == "jackknife",
+        "jackknife": bool(cal0.uncertainty.kind == "jackknife"),
     }
 
 
@@ -237,6 +244,7 @@ def main() -> None:
                         help="Fedorov's exchange after the greedy choice (default on)")  # fmt: skip
     parser.add_argument("--edges", type=float, default=0.5,
                         help="fraction of candidates on the constraints' edges (0.5)")  # fmt: skip
+    parser.add_argument("--rows", metavar="FILE", help="also write each rig's figures (JSON)")
     parser.add_argument("--smoke", action="store_true", help="2 rigs, 2 draws, one process")
     args = parser.parse_args()
     rigs, draws = (2, 2) if args.smoke else (args.rigs, args.draws)
@@ -248,6 +256,10 @@ def main() -> None:
     print(f"\nArm errors: {args.errors} ({ERRORS[args.errors]}); criterion {args.criterion}, "
           f"exchange {args.exchange}, edges {args.edges}.")  # fmt: skip
     report(rows, rigs, draws)
+    if args.rows:
+        import json
+
+        Path(args.rows).write_text(json.dumps(rows))
     print(f"\n{time.perf_counter() - start:.0f} s on {processes} processes")
 
 
