@@ -3,8 +3,9 @@ rather than the next recorded run (the figures themselves are in docs/benchmarks
 
 from __future__ import annotations
 
-import os
-import subprocess
+import contextlib
+import io
+import runpy
 import sys
 
 import pytest
@@ -13,16 +14,24 @@ from conftest import REPO
 
 
 def run_benchmark(*argv: str) -> str:
-    env = {**os.environ, "PYTHONPATH": str(REPO / "src")}
-    done = subprocess.run(
-        [sys.executable, str(REPO / "benchmarks" / argv[0]), *argv[1:]],
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=600,
-    )
-    assert done.returncode == 0, done.stderr[-3000:]
-    return done.stdout
+    """Run ``benchmarks/ARGV[0]`` with the other arguments as ``__main__`` in this process (the
+    imports of a fresh interpreter, about 0.7 s a script, are not paid again), its standard
+    output returned; a non-zero exit fails with the end of its standard error."""
+    script = REPO / "benchmarks" / argv[0]
+    out, err = io.StringIO(), io.StringIO()
+    saved_argv, saved_path = sys.argv, list(sys.path)
+    sys.argv = [str(script), *argv[1:]]
+    sys.path.insert(0, str(script.parent))  # as ``python SCRIPT`` puts the script's folder first
+    code: object = 0
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            runpy.run_path(str(script), run_name="__main__")
+    except SystemExit as exc:
+        code = exc.code
+    finally:
+        sys.argv, sys.path[:] = saved_argv, saved_path
+    assert code in (0, None), f"exit {code!r}: {err.getvalue()[-3000:]}"
+    return out.getvalue()
 
 
 def test_accuracy_sections_run() -> None:

@@ -4,29 +4,18 @@ figures are in docs/benchmarks.md)."""
 
 from __future__ import annotations
 
-import os
 import shutil
-import subprocess
-import sys
 
 import pytest
 
-from conftest import REPO
+from test_benchmarks import run_benchmark
 
 
 def test_boards_benchmark_smoke() -> None:
     pytest.importorskip("cv2")
     if shutil.which("chromium") is None and shutil.which("chromium-browser") is None:
         pytest.skip("headless Chromium not found")
-    done = subprocess.run(
-        [sys.executable, str(REPO / "benchmarks" / "boards.py"), "--smoke"],
-        capture_output=True,
-        text=True,
-        env={**os.environ, "PYTHONPATH": str(REPO / "src")},
-        timeout=600,
-    )
-    assert done.returncode == 0, done.stderr[-3000:]
-    out = done.stdout
+    out = run_benchmark("boards.py", "--smoke")
     row = next(line for line in out.splitlines() if line.startswith("| `marker:"))
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert float(cells[2]) < 0.01 and float(cells[4]) < 0.01  # page and marker size, mm

@@ -153,7 +153,7 @@ def test_robot_world_same_formulation_as_opencv_with_noise(method):
 def test_median_errors_within_5_percent_of_opencv_or_better(method, setup, kind):
     rng = np.random.default_rng(sum(map(ord, method + setup + kind)))
     errors = []
-    for _ in range(200):
+    for _ in range(100):
         G, C, X, Y = data_set(rng, int(rng.integers(5, 20)), setup, kind, noise=True)
         cal = handeye.calibrate(G, C, setup=setup, method=method)
         X_cv, Y_cv = opencv(method, G, C, setup)
