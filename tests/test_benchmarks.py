@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import os
 import runpy
 import sys
 
@@ -19,7 +20,9 @@ def run_benchmark(*argv: str) -> str:
     output returned; a non-zero exit fails with the end of its standard error."""
     script = REPO / "benchmarks" / argv[0]
     out, err = io.StringIO(), io.StringIO()
-    saved_argv, saved_path = sys.argv, list(sys.path)
+    saved_argv, saved_path, saved_env = sys.argv, list(sys.path), dict(os.environ)
+    cv2 = sys.modules.get("cv2")
+    threads = cv2.getNumThreads() if cv2 is not None else None
     sys.argv = [str(script), *argv[1:]]
     sys.path.insert(0, str(script.parent))  # as ``python SCRIPT`` puts the script's folder first
     code: object = 0
@@ -28,8 +31,13 @@ def run_benchmark(*argv: str) -> str:
             runpy.run_path(str(script), run_name="__main__")
     except SystemExit as exc:
         code = exc.code
-    finally:
+    finally:  # what a script sets for itself (threads, the path) is not left to the next tests
         sys.argv, sys.path[:] = saved_argv, saved_path
+        os.environ.clear()
+        os.environ.update(saved_env)
+        cv2 = sys.modules.get("cv2")
+        if cv2 is not None:
+            cv2.setNumThreads(threads if threads is not None else cv2.getNumberOfCPUs())
     assert code in (0, None), f"exit {code!r}: {err.getvalue()[-3000:]}"
     return out.getvalue()
 
