@@ -4,6 +4,7 @@ levels, writing results and exports, and a progress line for long work on a term
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import time
@@ -254,6 +255,26 @@ def noise_levels(text: str, option: str = "--noise", *, zero: bool = False) -> l
                 f"{limit:g} {unit} (in {text!r})"
             )
     return values
+
+
+#: The keys of the noise levels in a simulation's ``truth.json`` (the order of ``--noise``).
+NOISE_KEYS = (
+    "robot_rotation_deg",
+    "robot_translation_mm",
+    "camera_rotation_deg",
+    "camera_translation_mm",
+)
+
+
+def write_truth(folder: Path, truth: dict[str, Any], levels: Sequence[float]) -> Path:
+    """A simulation's ``truth.json`` in ``folder``: ``truth`` with the noise ``levels`` (the
+    four of ``--noise``) as ``noise``, written atomically; its path."""
+    from handeye import io
+
+    path = Path(folder) / "truth.json"
+    record = {**truth, "noise": dict(zip(NOISE_KEYS, levels, strict=True))}
+    io.atomic_write(path, json.dumps(record, indent=2) + "\n")
+    return path
 
 
 def noise_from(text: str | None) -> Any:

@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from handeye.cli.common import noise_levels, nonnegative_int, positive_int
+from handeye.cli.common import noise_levels, nonnegative_int, positive_int, write_truth
 from handeye.cli.streams import add_stream_simulation_arguments, run_stream_simulation
 from handeye.errors import InputError
 from handeye.io.formats import DEFAULT_SUFFIX, FORMATS
@@ -83,7 +83,6 @@ def add_parser(commands: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from handeye import io
     from handeye.sim import Noise, simulate
 
     levels = noise_levels(args.noise, zero=True)
@@ -108,21 +107,12 @@ def run(args: argparse.Namespace) -> int:
         "setup": data.setup,
         "X": data.X.tolist(),
         "Y": data.Y.tolist(),
-        "noise": {
-            "robot_rotation_deg": levels[0],
-            "robot_translation_mm": levels[1],
-            "camera_rotation_deg": levels[2],
-            "camera_translation_mm": levels[3],
-        },
         "outliers": np.flatnonzero(data.outliers).tolist(),
         "units": args.units,
         "seed": args.seed,
     }
-    io.atomic_write(folder / "truth.json", json.dumps(truth, indent=2) + "\n")
-    print(
-        f"handeye simulate: {args.poses} {args.setup} poses -> {robot}, {camera}, "
-        f"{folder / 'truth.json'}"
-    )
+    truth_file = write_truth(folder, truth, levels)
+    print(f"handeye simulate: {args.poses} {args.setup} poses -> {robot}, {camera}, {truth_file}")
     return 0
 
 
@@ -225,24 +215,12 @@ def run_cameras(args: argparse.Namespace, levels: list[float]) -> int:
             }
             for c in range(args.cameras)
         ],
-        "noise": dict(
-            zip(
-                (
-                    "robot_rotation_deg",
-                    "robot_translation_mm",
-                    "camera_rotation_deg",
-                    "camera_translation_mm",
-                ),
-                levels,
-                strict=True,
-            )
-        ),
         "units": args.units,
         "seed": args.seed,
     }
-    io.atomic_write(folder / "truth.json", json.dumps(truth, indent=2) + "\n")
+    truth_file = write_truth(folder, truth, levels)
     print(
         f"handeye simulate: {args.poses} {args.setup} poses, {args.cameras} cameras -> "
-        f"{', '.join(map(str, paths))}, {folder / 'truth.json'}"
+        f"{', '.join(map(str, paths))}, {truth_file}"
     )
     return 0

@@ -252,10 +252,10 @@ def add_stream_simulation_arguments(p: argparse.ArgumentParser) -> None:
 
 def run_stream_simulation(args: argparse.Namespace, levels: list[float]) -> int:
     """Write ``robot``/``camera`` streams (stamps from 1700000000 s) and ``truth.json``."""
-    import json
     from pathlib import Path
 
     from handeye import io
+    from handeye.cli.common import write_truth
     from handeye.io.formats import DEFAULT_SUFFIX
     from handeye.sim import Noise
     from handeye.sim.streams import simulate_streams
@@ -299,25 +299,13 @@ def run_stream_simulation(args: argparse.Namespace, levels: list[float]) -> int:
         "camera_rate_hz": args.camera_rate,
         "jitter_s": list(args.jitter),
         "drop": args.drop,
-        "noise": dict(
-            zip(
-                (
-                    "robot_rotation_deg",
-                    "robot_translation_mm",
-                    "camera_rotation_deg",
-                    "camera_translation_mm",
-                ),
-                levels,
-                strict=True,
-            )
-        ),
         "units": args.units,
         "seed": args.seed,
     }
-    io.atomic_write(folder / "truth.json", json.dumps(truth, indent=2) + "\n")
+    truth_file = write_truth(folder, truth, levels)
     print(
         f"handeye simulate --stream: {len(data.robot_stamps)} robot and "
         f"{len(data.camera_stamps)} camera samples ({args.setup}, offset "
-        f"{data.time_offset:+g} s) -> {robot}, {camera}, {folder / 'truth.json'}"
+        f"{data.time_offset:+g} s) -> {robot}, {camera}, {truth_file}"
     )
     return 0
