@@ -55,6 +55,7 @@ from handeye.geometry import (  # noqa: E402
     quat_from_matrix,
     rotation_distance,
     rotvec_from_matrix,
+    tangent_difference,
     transform_from,
     transform_inverse,
 )
@@ -155,8 +156,7 @@ def tangent_error(T: np.ndarray, truth: np.ndarray) -> np.ndarray:
     the parent frame's axes (radians), then translation (metres)."""
     if not np.all(np.isfinite(T)):
         return np.full(6, np.nan)
-    dr = rotvec_from_matrix(T[:3, :3] @ truth[:3, :3].T)
-    return np.concatenate([dr, T[:3, 3] - truth[:3, 3]])
+    return tangent_difference(T, truth)
 
 
 def generator(*key: int) -> np.random.Generator:

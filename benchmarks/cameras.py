@@ -29,9 +29,10 @@ from typing import Any
 import numpy as np
 
 import handeye
-from handeye.geometry import rotvec_from_matrix, transform_from, transform_inverse
+from handeye.geometry import tangent_difference, transform_from, transform_inverse
 from handeye.sim import Noise
 from handeye.sim.cameras import simulate_cameras, simulate_cameras_on_arm
+from real_arms import x_errors as errors  # the same folder: run as a script
 
 HAND_EYE = ("TSAI", "PARK", "HORAUD", "ANDREFF", "DANIILIDIS")
 CHI2_6_95 = 12.5916
@@ -40,22 +41,10 @@ TARGET_RATIO = 0.8
 TARGET_COVERAGE = (0.90, 0.97)
 
 
-def errors(T: np.ndarray, T_true: np.ndarray) -> tuple[float, float]:
-    """Rotation (deg) and translation (mm) error; NaN for a non-finite estimate."""
-    if not np.all(np.isfinite(T)):
-        return (np.nan, np.nan)
-    a = rotvec_from_matrix(T_true[:3, :3] @ T[:3, :3].T)
-    return float(np.degrees(np.linalg.norm(a))), 1e3 * float(
-        np.linalg.norm(T[:3, 3] - T_true[:3, 3])
-    )
-
-
 def tangent_error(T: np.ndarray, T_true: np.ndarray) -> np.ndarray:
     """The truth in the tangent of the covariance at the estimate: ``(log(R_true R^T), t_true -
     t)``."""
-    return np.concatenate(
-        [rotvec_from_matrix(T_true[:3, :3] @ T[:3, :3].T), T_true[:3, 3] - T[:3, 3]]
-    )
+    return tangent_difference(T_true, T)
 
 
 def opencv_alone(G: np.ndarray, C: np.ndarray, setup: str) -> dict[str, np.ndarray]:

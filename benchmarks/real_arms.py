@@ -68,6 +68,7 @@ import handeye  # noqa: E402
 from handeye.geometry import (  # noqa: E402
     average_transforms,
     rotvec_from_matrix,
+    tangent_difference,
     transform_from,
     transform_inverse,
 )
@@ -179,9 +180,7 @@ def x_errors(X: np.ndarray, X_true: np.ndarray) -> tuple[float, float]:
 def tangent_error(X: np.ndarray, X_true: np.ndarray) -> np.ndarray:
     """(6,) the truth in the tangent of ``covariance_X`` at the estimate: ``X_true = (exp([a])
     R, t + b)``, so ``a = log(R_true R^T)``, ``b = t_true - t``."""
-    return np.concatenate(
-        [rotvec_from_matrix(X_true[:3, :3] @ X[:3, :3].T), X_true[:3, 3] - X[:3, 3]]
-    )
+    return tangent_difference(X_true, X)
 
 
 def uncertainty(result: Any, X_true: np.ndarray) -> dict[str, Any]:

@@ -56,7 +56,7 @@ from handeye.estimation.reprojection import (
     leave_one_image_out,
     refine_reprojection,
 )
-from handeye.geometry import rotvec_from_matrix, transform_from, transform_inverse
+from handeye.geometry import tangent_difference, transform_from, transform_inverse
 from handeye.vision import calibrate_intrinsics, detect_board, parse_board
 from handeye.vision.pipeline import calibrate_from_images
 
@@ -179,11 +179,6 @@ def print_choice(ours: Any) -> None:
     )
 
 
-def tangent(X: np.ndarray, X0: np.ndarray) -> np.ndarray:
-    """X - X0 in the covariance's tangent space: (log(R R0^T), t - t0)."""
-    return np.concatenate([rotvec_from_matrix(X[:3, :3] @ X0[:3, :3].T), X[:3, 3] - X0[:3, 3]])
-
-
 def print_uncertainty(ours: Any, G: np.ndarray, dets: list[Any], board: Any) -> None:
     """The reported sigma of X against the EXACT leave-one-image-out jackknife spread, per axis:
     the chosen model refitted 28 times on 27 images (from the full fit), and the whole pipeline
@@ -196,7 +191,7 @@ def print_uncertainty(ours: Any, G: np.ndarray, dets: list[Any], board: Any) -> 
     for k in range(n):
         keep = np.arange(n) != k
         rest = [d for d, m in zip(dets, keep, strict=True) if m]
-        pipeline.append(tangent(calibrate_from_images(G[keep], rest, board).X, ours.X))
+        pipeline.append(tangent_difference(calibrate_from_images(G[keep], rest, board).X, ours.X))
     spreads = {
         "one-step jackknife of the chosen model alone": one_step.steps[:, :6],
         "exact jackknife: the chosen model refitted on 27 images": refits.steps[:, :6],

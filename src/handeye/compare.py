@@ -79,7 +79,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from handeye.errors import InputError
-from handeye.geometry import rotvec_from_matrix
+from handeye.geometry import tangent_difference
 from handeye.result import Calibration
 
 __all__ = [
@@ -660,14 +660,7 @@ def compare(
         raise InputError(f"alpha must be between 0 and 1; got {alpha}")
     a, b = _side(old, "OLD"), _side(new, "NEW")
     _check_same_rig(a, b)
-    d = np.concatenate(
-        [
-            rotvec_from_matrix(b.X[:3, :3] @ a.X[:3, :3].T),
-            b.X[:3, 3] - a.X[:3, 3],
-            rotvec_from_matrix(b.Y[:3, :3] @ a.Y[:3, :3].T),
-            b.Y[:3, 3] - a.Y[:3, 3],
-        ]
-    )
+    d = tangent_difference(np.stack([b.X, b.Y]), np.stack([a.X, a.Y])).ravel()
     C = a.covariance + b.covariance
     notes = []
     for side in (a, b):

@@ -63,7 +63,7 @@ from handeye.estimation.engine import (
 )
 from handeye.estimation.likelihood import chain_derivatives, chain_prediction, robot_jacobian
 from handeye.estimation.model import Loss
-from handeye.geometry import rotvec_from_matrix, skew
+from handeye.geometry import rotvec_from_matrix, skew, tangent_difference
 from handeye.geometry.camera import intrinsic_vector, project_with_jacobians, split_intrinsics
 
 __all__ = [
@@ -641,8 +641,7 @@ def _difference(blocks: tuple[Block, ...], a: tuple[Any, ...], b: tuple[Any, ...
     parts = []
     for block, x, y in zip(blocks, a, b, strict=True):
         if isinstance(block, SE3Block):
-            parts.append(rotvec_from_matrix(x[:3, :3] @ y[:3, :3].T))
-            parts.append(x[:3, 3] - y[:3, 3])
+            parts.append(tangent_difference(x, y))
         else:
             parts.append(np.atleast_1d(np.asarray(x, dtype=np.float64) - y))
     return np.concatenate(parts)

@@ -28,6 +28,7 @@ __all__ = [
     "rotation_distance",
     "rotvec_from_matrix",
     "skew",
+    "tangent_difference",
     "transform_from",
     "transform_inverse",
     "translation_distance",
@@ -103,6 +104,15 @@ def translation_distance(T1: npt.ArrayLike, T2: npt.ArrayLike) -> Array:
     a = np.asarray(T1, dtype=np.float64)[..., :3, 3]
     b = np.asarray(T2, dtype=np.float64)[..., :3, 3]
     return np.linalg.norm(a - b, axis=-1)
+
+
+def tangent_difference(A: npt.ArrayLike, B: npt.ArrayLike) -> Array:
+    """``A - B`` (..., 6) in the tangent convention of the covariances of X and Y
+    (``X <- (exp([a]) R, t + b)``): ``(log(R_A R_B^T), t_A - t_B)``."""
+    a = np.asarray(A, dtype=np.float64)
+    b = np.asarray(B, dtype=np.float64)
+    rot = rotvec_from_matrix(a[..., :3, :3] @ np.swapaxes(b[..., :3, :3], -1, -2))
+    return np.concatenate([rot, a[..., :3, 3] - b[..., :3, 3]], axis=-1)
 
 
 def average_transforms(T: npt.ArrayLike, weights: npt.ArrayLike | None = None) -> Array:

@@ -54,7 +54,7 @@ from handeye.estimation.reprojection import (
     refine_reprojection,
 )
 from handeye.estimation.uncertainty import adequacy_statistic
-from handeye.geometry.se3 import rotvec_from_matrix
+from handeye.geometry.se3 import tangent_difference
 from handeye.records import Uncertainty
 from handeye.vision.result import CornerAdequacy, ModelChoice
 
@@ -261,11 +261,8 @@ def _prefer_fitting(
     for c in cands:  # in order of freedom
         if c == chosen or not fitting.get(c, False):
             continue
-        d = held[c].squared_px - held[chosen].squared_px
-        if keep is not None:
-            d = d[keep]
-        se = math.sqrt(len(d) * float(np.var(d, ddof=1)))
-        if float(np.sum(d)) <= se:
+        total, se = _held_out_difference(held[c], held[chosen], keep)
+        if total <= se:
             return c, (
                 f"{chosen.label} does not fit the corners (their scatter through the chain is "
                 f"beyond {ADEQUACY_RATIO_BOUND} times what its model predicts), {c.label} fits "
@@ -320,14 +317,9 @@ def _with_choice(
     base = fits[chosen]
     for v, c in rechosen.items():
         other = fits[c]
-        between = np.concatenate([_tangent(other.X, base.X), _tangent(other.Y, base.Y)])
-        steps[v, :12] = between + held[c].steps[v, :12]
+        between = tangent_difference(np.stack([other.X, other.Y]), np.stack([base.X, base.Y]))
+        steps[v, :12] = between.ravel() + held[c].steps[v, :12]
     return HeldOutImages(steps, full.squared_px, full.counts)
-
-
-def _tangent(A: Array, B: Array) -> Array:
-    """``A - B`` in the tangent convention of the steps, ``(log(R_A R_B^T), t_A - t_B)``."""
-    return np.concatenate([rotvec_from_matrix(A[:3, :3] @ B[:3, :3].T), A[:3, 3] - B[:3, 3]])
 
 
 def _every(corners: Corners, step: int) -> Corners:
@@ -338,6 +330,17 @@ def _every(corners: Corners, step: int) -> Corners:
     rank = np.arange(len(corners)) - np.repeat(first, np.diff(np.r_[first, len(corners)]))
     keep = rank % step == 0
     return Corners(corners.image[keep], corners.object_points[keep], corners.image_points[keep])
+
+
+def _held_out_difference(
+    a: HeldOutImages, b: HeldOutImages, keep: NDArray[np.bool_] | None = None
+) -> tuple[float, float]:
+    """``sum_v (e_v(a) - e_v(b))`` over the images ``keep`` (all by default) and its standard
+    error ``sqrt(n var_v(e_v(a) - e_v(b)))`` (pixels^2)."""
+    d = a.squared_px - b.squared_px
+    if keep is not None:
+        d = d[keep]
+    return float(np.sum(d)), math.sqrt(len(d) * float(np.var(d, ddof=1)))
 
 
 def _one_standard_error(
@@ -356,14 +359,11 @@ def _one_standard_error(
         "better by more than one standard error of the difference"
     )
     for c in cands[1:]:
-        d = held[c].squared_px - held[chosen].squared_px
-        if keep is not None:
-            d = d[keep]
-        se = math.sqrt(len(d) * float(np.var(d, ddof=1)))
-        if float(np.sum(d)) < -se:
+        total, se = _held_out_difference(held[c], held[chosen], keep)
+        if total < -se:
             why = (
                 f"predicts the held-out images better than {chosen.label} by "
-                f"{-float(np.sum(d)) / max(se, 1e-300):.1f} standard errors of the difference "
+                f"{-total / max(se, 1e-300):.1f} standard errors of the difference "
                 "(a model with more freedom must beat a simpler one by more than one)"
             )
             chosen = c
@@ -385,9 +385,8 @@ def _record(
     m = int(np.sum(ref.counts))
     diff, se = {}, {}
     for c in cands:
-        d = held[c].squared_px - ref.squared_px
         diff[c.label] = held[c].rms_px - ref.rms_px
-        se[c.label] = math.sqrt(len(d) * float(np.var(d, ddof=1))) / (2 * m * ref.rms_px)
+        se[c.label] = _held_out_difference(held[c], ref)[1] / (2 * m * ref.rms_px)
     return ModelChoice(
         held_out_rms_px={c.label: held[c].rms_px for c in cands},
         difference_px=diff,
