@@ -486,9 +486,13 @@ def _views(
     return board, used, object_points, image_points, size
 
 
+#: A calibration's ``(rms, K, dist, std, per_view_rms)``.
+_Calibrated = tuple[float, Array, Array, Array, Array]
+
+
 def _calibrate(
     object_points: Sequence[Array], image_points: Sequence[Array], size: tuple[int, int], model: str
-) -> tuple[float, Array, Array, Array, Array]:
+) -> _Calibrated:
     """OpenCV's calibration (the fisheye's: :func:`_calibrate_fisheye`):
     ``(rms, K, dist, std, per_view_rms)``."""
     if model == "equidistant":
@@ -627,21 +631,17 @@ def compare_models(
 WIDE_DEG = 45.0
 
 
-def _wide(
-    object_points: Sequence[Array], image_points: Sequence[Array], size: tuple[int, int]
-) -> bool:
+def _wide(image_points: Sequence[Array], pinhole: _Calibrated | None) -> bool:
     """Whether the views reach :data:`WIDE_DEG` from the optical axis: the largest angle of the
-    corners' rays under OpenCV's pinhole calibration of all views (plumb_bob). Within it a
-    pinhole with polynomial distortion describes any lens a robot carries (and the fisheye's
-    five held-out calibrations are not paid for); beyond it, or when that calibration fails,
-    the equidistant model is a candidate of the held-out choice."""
-    cv2 = require_opencv()
-    try:
-        _, K, dist, _, _ = _calibrate(object_points, image_points, size, "plumb_bob")
-    except (InputError, cv2.error, np.linalg.LinAlgError):
+    corners' rays under OpenCV's pinhole calibration of all views (plumb_bob; None when it
+    failed). Within it a pinhole with polynomial distortion describes any lens a robot carries
+    (and the fisheye's five held-out calibrations are not paid for); beyond it, or when that
+    calibration failed, the equidistant model is a candidate of the held-out choice."""
+    if pinhole is None:
         return True
+    cv2 = require_opencv()
     uv = np.concatenate([np.asarray(p, dtype=np.float64).reshape(-1, 1, 2) for p in image_points])
-    xy = cv2.undistortPoints(uv, K, dist).reshape(-1, 2)
+    xy = cv2.undistortPoints(uv, pinhole[1], pinhole[2]).reshape(-1, 2)
     angle = np.degrees(np.arctan(np.hypot(xy[:, 0], xy[:, 1])))
     return not bool(np.all(angle < WIDE_DEG))
 
@@ -689,11 +689,16 @@ def calibrate_intrinsics(
         ``std``.
     """
     board, used, obj, img, size = _views(detections, board)
+    pinhole: _Calibrated | None = None  # the pinhole fit of all views, when auto made it
     if model == "auto":
         model = "plumb_bob"
         if len(used) >= 7:
+            try:
+                pinhole = _calibrate(obj, img, size, "plumb_bob")
+            except (InputError, require_opencv().error, np.linalg.LinAlgError):
+                pinhole = None
             models: tuple[str, ...] = ("plumb_bob", "rational")
-            if _wide(obj, img, size):
+            if _wide(img, pinhole):
                 models = (*models, "equidistant")
             held_out = compare_models(detections, board, models)
             logger.info("held-out RMS by model: %s", held_out)
@@ -702,7 +707,8 @@ def calibrate_intrinsics(
         raise InputError(
             f"model must be 'auto', 'plumb_bob', 'rational' or 'equidistant', got {model!r}"
         )
-    rms, K, dist, std, per_view = _calibrate(obj, img, size, model)
+    calibrated = pinhole if model == "plumb_bob" else None  # else the chosen model's own
+    rms, K, dist, std, per_view = calibrated or _calibrate(obj, img, size, model)
     per_image = np.full(len(detections), np.nan)
     per_image[used] = per_view
     return Intrinsics(K, dist, size, model, rms, per_image, std)
