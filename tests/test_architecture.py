@@ -33,6 +33,7 @@ LAYERS = {
     "compare": 6,
     "planning": 6,
     "streams": 6,
+    "robot_model": 6,
     "handeye": 7,  # the package's __init__: the public names of layers 0-6
     "io": 8,
     "vision": 9,

@@ -20,6 +20,7 @@ from handeye.errors import (
     HandEyeError,
     InputError,
 )
+from handeye.estimation.kinematics import Chain
 from handeye.estimation.model import NoiseModel
 from handeye.planning import Plan, plan
 from handeye.result import Calibration, Frames
@@ -27,6 +28,7 @@ from handeye.result import Calibration, Frames
 __all__ = [
     "Calibration",
     "CalibrationFailedError",
+    "Chain",
     "ConventionError",
     "DegenerateMotionError",
     "Frames",

@@ -30,15 +30,12 @@ from handeye.diagnostics.doctor import (
     diagnose,
 )
 from handeye.errors import CalibrationFailedError, DegenerateMotionError, InputError
+from handeye.estimation.kinematics import Chain
 from handeye.estimation.likelihood import Fit, fit_maximum_likelihood
 from handeye.estimation.model import Loss, NoiseModel, check_loss
 from handeye.estimation.noise import NoiseEstimate, chain_mahalanobis, estimate_noise
 from handeye.estimation.robust import INLIER_SHARE, congruence_outliers, ransac
-from handeye.estimation.uncertainty import (
-    adequacy_bound,
-    adequacy_statistic,
-    jackknife_covariance,
-)
+from handeye.estimation.uncertainty import jackknife_covariance
 from handeye.geometry import average_transforms
 from handeye.motions import Pairing, PoseMotions
 from handeye.poses import Poses, check_setup
@@ -51,8 +48,10 @@ from handeye.records import (
     ScaleEstimate,
     Screening,
     Uncertainty,
+    undetermined_covariance,
 )
 from handeye.result import Calibration, Frames
+from handeye.robot_model import check_kinematics, check_robot_model, with_robot_model
 from handeye.solvers.daniilidis import DEFAULT_MIN_ROTATION, degeneracy_error, solve_motions
 from handeye.solvers.registry import AUTO, Method
 from handeye.streams import Stream, StreamOptions, TimeOffset, calibrate_streams
@@ -130,6 +129,9 @@ def calibrate(
     robot_stamps: npt.ArrayLike | None = None,
     camera_stamps: npt.ArrayLike | None = None,
     stream: StreamOptions | None = None,
+    joints: npt.ArrayLike | None = None,
+    kinematics: Chain | None = None,
+    robot_model: str = "auto",
 ) -> Calibration:
     """Calibrate X and Y from robot poses and camera poses.
 
@@ -186,6 +188,14 @@ def calibrate(
         the camera clock in seconds (default 0): the robot stream is interpolated at each
         camera stamp plus the offset, keyframes are selected, and the result carries
         ``time_alignment``. ``stream``: the options (:class:`~handeye.streams.StreamOptions`).
+    joints, kinematics, robot_model:
+        ``auto`` only: the joint readings (n, dof) of each robot pose (radians) and the robot's
+        chain (:class:`~handeye.estimation.kinematics.Chain`, e.g. from its URDF or DH table),
+        whose forward kinematics of the readings must be the robot poses (to 1 mm / 0.1 deg).
+        Then the robot's error model is chosen by held-out prediction (:mod:`handeye.robot_model`):
+        ``robot_model="auto"`` (default) between the poses as reported and the chain's inner link
+        errors estimated (joint offsets, link lengths, twists), ``"poses"`` or ``"links"`` as
+        asked; the result carries the choice in ``robot_model``.
 
     Rotation blocks off orthonormal by at most :data:`~handeye.validation.REPAIR_ATOL` (printed
     matrices) are replaced by the nearest rotation, with a warning in the result.
@@ -213,6 +223,16 @@ def calibrate(
     check_setup(setup)
     checked_loss = check_loss(loss)
     scale_mode = check_scale(scale)
+    check_robot_model(robot_model)
+    q = None
+    if joints is not None or kinematics is not None:
+        if method != AUTO or scale_mode != "fixed" or time_offset is not None:
+            raise InputError(
+                "joints= (the robot's link model) needs method='auto', scale='fixed' and no "
+                "time_offset"
+            )
+        G = Poses.checked(T_base_gripper, T_cam_target, setup).T_base_gripper
+        q = check_kinematics(joints, kinematics, G)
     if method != AUTO:
         solvers.get(method)
         if scale_mode != "fixed":
@@ -253,6 +273,8 @@ def calibrate(
         seed=seed,
         scale=scale_mode,
     )
+    if q is not None and kinematics is not None:
+        calibration = with_robot_model(calibration, q, kinematics, robot_model)
     return _judged(calibration, force)
 
 
@@ -551,7 +573,7 @@ def calibrate_auto(
     fit, inliers = fitted.fit, fitted.inliers
     deficiency = closed.observability.rank_deficiency
     uncertainty = _uncertainty(fit, deficiency)
-    covariance = _undetermined_covariance(
+    covariance = undetermined_covariance(
         fit.covariance
         if uncertainty.kind == "linearised"
         else jackknife_covariance(fit.leave_one_out),
@@ -613,35 +635,8 @@ def _fit_scale(
 
 
 def _uncertainty(fit: Fit, deficiency: int) -> Uncertainty:
-    """The model-adequacy test of the last fit (:mod:`handeye.estimation.uncertainty`): the
-    linearised covariance while the model is adequate, else the jackknife over the poses."""
-    n = len(fit.leave_one_out)
-    C_J = jackknife_covariance(fit.leave_one_out)
-    statistic, _ = adequacy_statistic(fit.information, C_J, n_fixed=deficiency)
-    bound = adequacy_bound(n)
-    lin = _undetermined_covariance(fit.covariance, deficiency)
-    jack = _undetermined_covariance(C_J, deficiency)
-    adequate = statistic <= bound
-    note = (
-        None
-        if adequate
-        else (
-            f"the poses scatter {statistic:.1f} times more than the noise model predicts (bound "
-            f"{bound:.2f} at {n} poses): the reported 1-sigma is the jackknife over the poses"
-        )
-    )
-    return Uncertainty(
-        kind="linearised" if adequate else "jackknife",
-        over="poses",
-        n=n,
-        statistic=statistic,
-        bound=bound,
-        linearised_X=lin[0:6, 0:6],
-        linearised_Y=lin[6:12, 6:12],
-        jackknife_X=jack[0:6, 0:6],
-        jackknife_Y=jack[6:12, 6:12],
-        note=note,
-    )
+    """The model-adequacy test of the last fit (:meth:`Uncertainty.over_poses`)."""
+    return Uncertainty.over_poses(fit.information, fit.covariance, fit.leave_one_out, deficiency)
 
 
 def inlier_bound(n_poses: int, *, estimated: bool) -> float:
@@ -837,16 +832,6 @@ def _fit_with_inlier_test(
         fit = _fit_on(poses, tested, fit.X, fit.Y, model, loss, fixed)
     assert previous is not None
     return _Fitted(fit, model, previous, fell_back)
-
-
-def _undetermined_covariance(covariance: Array, deficiency: int) -> Array:
-    """The (12, 12) covariance with NaN for the parts fixed by choice (not determined)."""
-    covariance = covariance.copy()
-    if deficiency:
-        undetermined = [3, 4, 5, 9, 10, 11] + ([0, 1, 2, 6, 7, 8] if deficiency > 1 else [])
-        covariance[undetermined, :] = np.nan
-        covariance[:, undetermined] = np.nan
-    return covariance
 
 
 def _fit_warnings(fitted: _Fitted, given: NoiseModel | None) -> list[str]:

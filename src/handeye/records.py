@@ -12,12 +12,17 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
 from handeye.estimation.model import Loss, NoiseModel
+from handeye.estimation.uncertainty import (
+    adequacy_bound,
+    adequacy_statistic,
+    jackknife_covariance,
+)
 from handeye.motions import Pairing
 
 __all__ = [
@@ -28,12 +33,14 @@ __all__ = [
     "NoiseSource",
     "Observability",
     "Refinement",
+    "RobotModel",
     "ScaleEstimate",
     "Screening",
     "Uncertainty",
     "UncertaintyKind",
     "jsonable",
     "standard_deviations",
+    "undetermined_covariance",
 ]
 
 Array = NDArray[np.float64]
@@ -210,6 +217,17 @@ def _sigmas(cov_X: Array | None, cov_Y: Array | None) -> dict[str, Any]:
     return out
 
 
+def undetermined_covariance(covariance: Array, deficiency: int) -> Array:
+    """The (12, 12) covariance of (X, Y) with NaN for the parts fixed by choice (not
+    determined): the translations with one rotation axis missing, everything with two."""
+    covariance = covariance.copy()
+    if deficiency:
+        undetermined = [3, 4, 5, 9, 10, 11] + ([0, 1, 2, 6, 7, 8] if deficiency > 1 else [])
+        covariance[undetermined, :] = np.nan
+        covariance[:, undetermined] = np.nan
+    return covariance
+
+
 @dataclass(frozen=True)
 class Uncertainty:
     """Which covariance the reported 1-sigma of X and Y is (``kind``), and the model-adequacy
@@ -235,6 +253,42 @@ class Uncertainty:
     @property
     def adequate(self) -> bool:
         return bool(self.statistic <= self.bound)
+
+    @classmethod
+    def over_poses(
+        cls, information: Array, covariance: Array, leave_one_out: Array, deficiency: int = 0
+    ) -> Uncertainty:
+        """The test over the poses of a fit of (X, Y): its information and covariance (12, 12)
+        and its one-step leave-one-pose-out steps (n, 12); the linearised covariance while the
+        model is adequate, else the jackknife over the poses."""
+        n = len(leave_one_out)
+        C_J = jackknife_covariance(leave_one_out)
+        statistic, _ = adequacy_statistic(information, C_J, n_fixed=deficiency)
+        bound = adequacy_bound(n)
+        lin = undetermined_covariance(covariance, deficiency)
+        jack = undetermined_covariance(C_J, deficiency)
+        adequate = statistic <= bound
+        note = (
+            None
+            if adequate
+            else (
+                f"the poses scatter {statistic:.1f} times more than the noise model predicts "
+                f"(bound {bound:.2f} at {n} poses): the reported 1-sigma is the jackknife over "
+                "the poses"
+            )
+        )
+        return cls(
+            kind="linearised" if adequate else "jackknife",
+            over="poses",
+            n=n,
+            statistic=statistic,
+            bound=bound,
+            linearised_X=lin[0:6, 0:6],
+            linearised_Y=lin[6:12, 6:12],
+            jackknife_X=jack[0:6, 0:6],
+            jackknife_Y=jack[6:12, 6:12],
+            note=note,
+        )
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -330,3 +384,42 @@ class TimeAlignment:
             "time_offset_std_s": self.time_offset_std_s,
             "time_alignment": jsonable(details),
         }
+
+
+@dataclass(frozen=True)
+class RobotModel:
+    """The robot's error model, chosen by held-out prediction (:mod:`handeye.robot_model`):
+    ``chosen`` (``"poses"``: the reported poses with white noise, as ``auto`` fits them; or
+    ``"links ..."``: the chain's inner link errors estimated, with the prior size in the name),
+    ``mode`` as asked (``auto``, ``poses``, ``links``) and ``reason``. ``candidates`` hold, per
+    candidate, the held-out figures over the ``n`` poses (the sum of squared whitened camera
+    residuals of each pose predicted without it, its difference to ``"poses"`` and the standard
+    error of that difference) and the camera levels its fit estimated; ``link_errors`` the
+    chosen fit's error of each inner link (rotation vector, degrees; translation, mm), empty
+    for ``"poses"``."""
+
+    chain: str
+    joint_names: tuple[str, ...]
+    mode: str
+    chosen: str
+    reason: str
+    n: int
+    candidates: tuple[Mapping[str, Any], ...]
+    link_errors: tuple[Mapping[str, Any], ...] = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        return cast(
+            dict[str, Any],
+            jsonable(
+                {
+                    "chain": self.chain,
+                    "joints": list(self.joint_names),
+                    "mode": self.mode,
+                    "chosen": self.chosen,
+                    "reason": self.reason,
+                    "held_out": {"over": "poses", "n": self.n},
+                    "candidates": [dict(c) for c in self.candidates],
+                    "link_errors": [dict(e) for e in self.link_errors],
+                }
+            ),
+        )

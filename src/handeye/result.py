@@ -21,6 +21,7 @@ from handeye.records import (
     NoiseLevels,
     Observability,
     Refinement,
+    RobotModel,
     ScaleEstimate,
     Screening,
     TimeAlignment,
@@ -123,6 +124,9 @@ class Calibration:
     time_alignment:
         How a robot stream and a camera stream were aligned in time (:mod:`handeye.streams`),
         else None.
+    robot_model:
+        The robot's error model chosen from the joint readings (:mod:`handeye.robot_model`),
+        else None.
     """
 
     X: Array
@@ -146,6 +150,7 @@ class Calibration:
     uncertainty: Uncertainty | None = field(default=None, repr=False)
     scale: ScaleEstimate | None = field(default=None, repr=False)
     time_alignment: TimeAlignment | None = field(default=None, repr=False)
+    robot_model: RobotModel | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "warnings", tuple(self.warnings))
@@ -227,12 +232,14 @@ class Calibration:
         }
 
     def _model_dict(self) -> dict[str, Any]:
-        """The optional top-level keys: ``uncertainty`` and ``scale``."""
+        """The optional top-level keys: ``uncertainty``, ``scale`` and ``robot_model``."""
         out: dict[str, Any] = {}
         if self.uncertainty is not None:
             out["uncertainty"] = jsonable(self.uncertainty.to_dict())
         if self.scale is not None:
             out["scale"] = self.scale.to_dict()
+        if self.robot_model is not None:
+            out["robot_model"] = self.robot_model.to_dict()
         return out
 
     def __repr__(self) -> str:

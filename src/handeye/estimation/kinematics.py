@@ -34,9 +34,39 @@ import numpy.typing as npt
 from numpy.typing import NDArray
 
 from handeye.errors import InputError
-from handeye.geometry import matrix_from_rotvec, transform_from
+from handeye.estimation.engine import (
+    NOISE_ADOPT,
+    Block,
+    Evaluation,
+    Linearization,
+    RobustLoss,
+    SE3Block,
+    State,
+    covariance_of,
+    hat_diagonal,
+    least_squares,
+    leave_one_out,
+    normal_equations,
+)
+from handeye.estimation.likelihood import chain_residual_model, inverse_left_jacobian
+from handeye.geometry import (
+    matrix_from_rotvec,
+    rotvec_from_matrix,
+    skew,
+    transform_from,
+    transform_inverse,
+)
 
-__all__ = ["Chain"]
+__all__ = [
+    "PRIOR_LEVELS",
+    "Chain",
+    "LinkFit",
+    "LinkProblem",
+    "RobotModelChoice",
+    "choose_robot_model",
+    "fit_links",
+    "prior_name",
+]
 
 Array = NDArray[np.float64]
 
@@ -153,7 +183,7 @@ class Chain:
         tip``."""
         origins = np.asarray(origins, dtype=np.float64)
         links = np.concatenate([origins, np.asarray(tip, dtype=np.float64)[None]], axis=0)
-        return cls(links, axes, joint_names, name)
+        return cls(links, np.asarray(axes, dtype=np.float64), joint_names, name)
 
     def check_joints(self, joints: npt.ArrayLike, n_poses: int) -> Array:
         """``joints`` as an (n_poses, dof) array of finite angles (InputError naming the pose
@@ -193,3 +223,270 @@ class Chain:
             after[..., i, :, :] = S
             S = rot[..., i, :, :] @ links[i + 1] @ S
         return links[0] @ S, after
+
+
+# --------------------------------------------------------------------------------------------
+# the fit: X, Y and the inner link errors from the joint readings and the camera
+
+
+#: The prior sizes of the link errors tried by :func:`choose_robot_model`, (rotation rad,
+#: translation m) per axis and link, in order of freedom: 0.01 deg / 0.1 mm up to 0.3 deg / 3 mm.
+PRIOR_LEVELS: tuple[tuple[float, float], ...] = tuple(
+    (np.radians(0.01) * k, 1e-4 * k) for k in (1.0, 3.0, 10.0, 30.0)
+)
+
+
+@dataclass(frozen=True)
+class LinkFit:
+    """One fit of :class:`LinkProblem`: X, Y, the link errors ``E`` (n - 1, 4, 4) (None for
+    the nominal chain), the camera noise levels it estimated (rad, m), the prior (None: links
+    held nominal), the flange poses of the fitted chain ``G`` (n, 4, 4), the covariance of
+    ``(X, Y)`` (12, 12) with the link errors marginalised, the one-step leave-one-pose-out
+    steps of ``(X, Y)`` (n, 12) and the held-out squared errors ``held_out`` (n,) in the common
+    metric of the choice."""
+
+    X: Array
+    Y: Array
+    errors: Array | None
+    levels: tuple[float, float]
+    prior: tuple[float, float] | None
+    G: Array
+    covariance: Array
+    information: Array
+    leave_one_out: Array
+    held_out: Array
+    iterations: int
+    converged: bool
+    cost: float
+
+
+def _adjoint(T: Array) -> Array:
+    """``Ad_T`` (..., 6, 6) on twists ``(omega, v)``: ``(R omega, R v + t x R omega)``."""
+    R, t = T[..., :3, :3], T[..., :3, 3]
+    Ad = np.zeros((*T.shape[:-2], 6, 6))
+    Ad[..., :3, :3] = R
+    Ad[..., 3:, 3:] = R
+    Ad[..., 3:, :3] = skew(t) @ R
+    return Ad
+
+
+class LinkProblem:
+    r"""X, Y and the inner link errors ``E_i`` as an engine problem (module docstring).
+
+    Global blocks: X, Y and, with a ``prior``, the ``n - 1`` errors ``E_i`` (SE(3) blocks,
+    ``E <- (exp([a]) R_E, t_E + b)``); no local blocks. Rows: per pose, the camera residual at the
+    fitted chain's flange pose ``G_i = T(q_i; E)`` (the convention of
+    :func:`~handeye.estimation.likelihood.chain_residual_model`), whitened by the camera's noise
+    levels (rotation, translation; estimated in the loop: the joint readings' noise, carried
+    through the chain, is in them); per link, the prior row ``(log R_E / s_rot, t_E / s_trans)``.
+
+    Jacobian of a camera row in ``E_i``: the step ``(a, b)`` moves ``E_i`` by the twist
+    ``(a, b + t_E x a)`` in its parent frame, that is the flange by the body twist
+    ``xi = Ad_{(E_i S_i)^-1} (a, b + t_E x a)`` (``S_i`` what follows ``E_i``,
+    :meth:`Chain.partials`), which enters the camera residual as a robot pose error ``(e, f) =
+    (xi_omega, R_G xi_v)``.
+    """
+
+    def __init__(
+        self,
+        chain: Chain,
+        joints: Array,
+        T_cam_target: Array,
+        setup: str,
+        levels: tuple[float, float],
+        prior: tuple[float, float] | None,
+    ) -> None:
+        self.chain, self.q, self.Ct, self.setup = chain, joints, T_cam_target, setup
+        self.levels = np.array(levels, dtype=np.float64)
+        self.prior = prior
+        self.k = 0 if prior is None else chain.dof - 1
+        self.blocks: tuple[Block, ...] = tuple(SE3Block() for _ in range(2 + self.k))
+        self.loss = RobustLoss()
+
+    def gauge(self) -> Array:
+        """(4, g) the directions of the link errors that X and Y absorb exactly, held at zero: a
+        rotation about and a translation along the first joint's axis carried to ``E_1``
+        (``O_0 Rot(a_1, q_1) Delta O_1 E_1 = O_0 Delta Rot(a_1, q_1) O_1 E_1``: Y's), and about and
+        along the last joint's axis at ``E_{n-1}``, which directly precedes it (X's)."""
+        g = 12 + 6 * self.k
+        fixed = np.zeros((4, g))
+        first = _adjoint(transform_inverse(self.chain.links[1]))
+        a1, an = self.chain._unit_axes[0], self.chain._unit_axes[-1]
+        fixed[0, 12:18] = first @ np.r_[a1, 0.0, 0.0, 0.0]
+        fixed[1, 12:18] = first @ np.r_[0.0, 0.0, 0.0, a1]
+        fixed[2, g - 6 : g - 3] = an
+        fixed[3, g - 3 :] = an
+        return fixed
+
+    def link_errors(self, state: State) -> Array | None:
+        return np.array(state.globals[2:]) if self.k else None
+
+    def _scale(self) -> Array:
+        return np.repeat(self.levels, 3)
+
+    def evaluate(self, state: State) -> Evaluation:
+        X, Y = state.globals[:2]
+        E = self.link_errors(state)
+        G, after = self.chain.partials(self.q, E)
+        eps, A_rot, A_trans, J = chain_residual_model(G, self.Ct, X, Y, self.setup)
+        rows = eps / self._scale()
+        if E is not None:
+            assert self.prior is not None
+            phi = rotvec_from_matrix(E[:, :3, :3])
+            prior = np.concatenate([phi / self.prior[0], E[:, :3, 3] / self.prior[1]], axis=1)
+            rows = np.concatenate([rows, prior])
+        return Evaluation(rows, extra=(G, after, np.concatenate([A_rot, A_trans], axis=2), J))
+
+    def linearize(self, state: State, evaluation: Evaluation) -> Linearization:
+        G, after, A, J = evaluation.extra
+        n, k, w = len(G), self.k, self._scale()[:, None]
+        Jg = np.zeros((n + k, 6, 12 + 6 * k))
+        Jg[:n, :, :12] = J / w
+        E = self.link_errors(state)
+        if E is None:
+            return Linearization(Jg)
+        assert self.prior is not None
+        to_robot = np.zeros((n, 6, 6))  # body twist -> (e, f)
+        to_robot[:, :3, :3] = np.eye(3)
+        to_robot[:, 3:, 3:] = G[:, :3, :3]
+        phi = rotvec_from_matrix(E[:, :3, :3])
+        for j in range(k):  # a loop over the links, not over poses
+            step = np.eye(6)
+            step[3:, :3] = skew(E[j, :3, 3])
+            body = _adjoint(transform_inverse(E[j] @ after[:, j]))
+            cols = slice(12 + 6 * j, 18 + 6 * j)
+            Jg[:n, :, cols] = -(A @ to_robot @ body @ step) / w
+            rot, trans = 12 + 6 * j, 15 + 6 * j
+            Jg[n + j, :3, rot:trans] = inverse_left_jacobian(phi[j : j + 1])[0] / self.prior[0]
+            Jg[n + j, 3:, trans : trans + 3] = np.eye(3) / self.prior[1]
+        return Linearization(Jg)
+
+    def update_noise(
+        self, evaluation: Evaluation, linearization: Linearization, weights: Array
+    ) -> float:
+        """The camera's rotation and translation levels from the camera rows, each sum of
+        squares over its degrees of freedom (rows less their leverages)."""
+        n = len(self.q)
+        reduced = normal_equations(linearization, evaluation, weights, 0.0)
+        h, _ = hat_diagonal(linearization, weights, reduced)
+        r = evaluation.rows[:n] * self._scale()
+        new = np.array(
+            [
+                np.sqrt(np.sum(r[:, c] ** 2) / max(3 * n - float(np.sum(h[:n, c])), 1.0))
+                for c in (slice(0, 3), slice(3, 6))
+            ]
+        )
+        new = np.maximum(new, 1e-12)
+        change = float(np.max(np.abs(np.log(new / self.levels))))
+        if change > NOISE_ADOPT:
+            self.levels = new
+        return change
+
+
+def fit_links(
+    chain: Chain,
+    joints: Array,
+    T_cam_target: Array,
+    setup: str,
+    X0: Array,
+    Y0: Array,
+    levels: tuple[float, float],
+    prior: tuple[float, float] | None,
+    metric: tuple[float, float],
+    *,
+    max_iterations: int = 50,
+) -> LinkFit:
+    """The fit of :class:`LinkProblem` from ``X0``, ``Y0`` and nominal links (``prior`` None:
+    the links held nominal), and its one-step leave-one-pose-out figures
+    (:func:`~handeye.estimation.engine.leave_one_out`; the prior rows are never left out): the
+    held-out camera residual of pose ``v`` is ``eps_v + J_v d_v``, its squared norm whitened by
+    ``metric`` (rotation rad, translation m: one metric for every candidate of a choice)."""
+    problem = LinkProblem(chain, joints, T_cam_target, setup, levels, prior)
+    start = State((X0, Y0, *(np.eye(4) for _ in range(problem.k))))
+    fixed = problem.gauge() if problem.k else None
+    sol = least_squares(problem, start, fixed=fixed, max_iterations=max_iterations)
+    n = len(joints)
+    groups = np.r_[np.arange(n), np.full(problem.k, n)].astype(np.int64)
+    steps = leave_one_out(problem, sol, fixed=fixed, groups=groups)[:n]
+    lin = problem.linearize(sol.state, sol.evaluation)
+    held = sol.evaluation.rows[:n] + np.einsum("nkg,ng->nk", lin.Jg[:n], steps)
+    held *= problem._scale() / np.repeat(np.asarray(metric, dtype=np.float64), 3)
+    cov = covariance_of(sol.reduced.S, fixed)[:12, :12]
+    E = problem.link_errors(sol.state)
+    return LinkFit(
+        X=sol.state.globals[0],
+        Y=sol.state.globals[1],
+        errors=E,
+        levels=(float(problem.levels[0]), float(problem.levels[1])),
+        prior=prior,
+        G=chain.forward(joints, E),
+        covariance=cov,
+        information=np.asarray(np.linalg.pinv(cov, hermitian=True), dtype=np.float64),
+        leave_one_out=steps[:, :12],
+        held_out=np.sum(held * held, axis=1),
+        iterations=sol.report.iterations,
+        converged=sol.report.converged,
+        cost=sol.report.cost,
+    )
+
+
+@dataclass(frozen=True)
+class RobotModelChoice:
+    """What :func:`choose_robot_model` did: every candidate's fit by name (``"poses"``: the
+    links held nominal; ``"links"`` with a prior size: the inner link errors estimated), the
+    chosen name and why."""
+
+    fits: dict[str, LinkFit]
+    chosen: str
+    reason: str
+
+    def difference(self, name: str, reference: str = "poses") -> tuple[float, float]:
+        """``sum_v (e_v(name) - e_v(reference))`` over the poses and its standard error
+        ``sqrt(n var_v)`` (squared whitened residuals)."""
+        d = self.fits[name].held_out - self.fits[reference].held_out
+        return float(np.sum(d)), float(np.sqrt(len(d) * np.var(d, ddof=1)))
+
+
+def prior_name(prior: tuple[float, float] | None) -> str:
+    """``"poses"``, or ``"links 0.03 deg / 0.3 mm"`` for a prior size."""
+    if prior is None:
+        return "poses"
+    return f"links {np.degrees(prior[0]):.2g} deg / {1e3 * prior[1]:.2g} mm"
+
+
+def choose_robot_model(
+    chain: Chain,
+    joints: Array,
+    T_cam_target: Array,
+    setup: str,
+    X0: Array,
+    Y0: Array,
+    levels: tuple[float, float],
+    *,
+    priors: tuple[tuple[float, float], ...] = PRIOR_LEVELS,
+) -> RobotModelChoice:
+    """The robot's error model chosen by held-out prediction of the camera poses: the links held
+    nominal, then each prior size of :data:`PRIOR_LEVELS` in order of freedom; a candidate with
+    more freedom replaces the current choice only when it predicts the left-out poses better by
+    more than the standard error of the difference (the one-standard-error rule: held-out
+    prediction never favours freedom for its own sake, as the in-sample fit does). ``levels``
+    (the camera's, rad and m) start the fits and are the common metric of the held-out errors."""
+    base = fit_links(chain, joints, T_cam_target, setup, X0, Y0, levels, None, levels)
+    fits = {"poses": base}
+    chosen, reason = "poses", "no link model predicts the held-out poses better"
+    for prior in priors:
+        name = prior_name(prior)
+        warm = fits[chosen]
+        fits[name] = fit_links(
+            chain, joints, T_cam_target, setup, warm.X, warm.Y, warm.levels, prior, levels
+        )
+        choice = RobotModelChoice(fits, chosen, reason)
+        total, se = choice.difference(name, chosen)
+        if total < -se:
+            reason = (
+                f"predicts the held-out poses better than {chosen} by "
+                f"{-total / max(se, 1e-300):.1f} standard errors of the difference (a model with "
+                "more freedom must beat a simpler one by more than one)"
+            )
+            chosen = name
+    return RobotModelChoice(fits, chosen, reason)

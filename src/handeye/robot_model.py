@@ -1,0 +1,208 @@
+r"""The robot's error model from its joint readings, chosen per data set by held-out prediction.
+
+A robot reports the nominal forward kinematics of its joint readings; a real arm's links are a
+little off (joint zero offsets, link lengths, twists), so its poses carry an error that is
+systematic: the same at the same joints, correlated over the workspace, not the white pose noise
+``auto`` assumes. Given the joint readings and the chain (:class:`~handeye.estimation.kinematics.
+Chain`), :func:`with_robot_model` fits the candidates of
+:func:`~handeye.estimation.kinematics.choose_robot_model` on ``auto``'s inliers, from its X and Y:
+the poses as reported (the links held nominal), and the inner link errors estimated under
+priors of growing size; each pose's camera measurement is predicted by the fit without it (one
+Gauss-Newton step) and a candidate with more freedom is chosen only when it predicts better by
+more than one standard error of the difference. The result carries the choice, the held-out
+figures of every candidate and the link errors (``robot_model`` in the JSON); with a link model
+chosen, X, Y, their covariance (marginal over the link errors; the jackknife over the poses when
+the adequacy test fails) and the residuals are those of its fit, and the flange poses those of
+the corrected chain. The part of the arm's error that is the same at every pose in the flange
+frame (or the base frame) stays in X (Y): no data can tell it from them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from numpy.typing import NDArray
+
+from handeye.diagnostics import pose_residuals
+from handeye.errors import InputError
+from handeye.estimation.kinematics import (
+    Chain,
+    LinkFit,
+    RobotModelChoice,
+    choose_robot_model,
+)
+from handeye.estimation.uncertainty import jackknife_covariance
+from handeye.geometry import rotation_distance, rotvec_from_matrix, translation_distance
+from handeye.records import Refinement, RobotModel, Uncertainty
+from handeye.result import Calibration
+
+__all__ = [
+    "CONSISTENCY_DEG",
+    "CONSISTENCY_MM",
+    "ROBOT_MODELS",
+    "check_kinematics",
+    "check_robot_model",
+    "with_robot_model",
+]
+
+Array = NDArray[np.float64]
+
+#: The ``robot_model`` options: chosen by held-out prediction, the poses as reported, or a link
+#: model (the best predicting prior).
+ROBOT_MODELS = ("auto", "poses", "links")
+
+#: How far the chain's forward kinematics of the joint readings may be from the reported robot
+#: pose (a file's rounding; beyond it the chain, its tip or the joints' order or units are wrong).
+CONSISTENCY_DEG, CONSISTENCY_MM = 0.1, 1.0
+
+
+def check_robot_model(mode: str) -> str:
+    """``mode`` when it is one of :data:`ROBOT_MODELS` (InputError naming them otherwise)."""
+    if mode not in ROBOT_MODELS:
+        raise InputError(f"unknown robot_model {mode!r}: use one of {', '.join(ROBOT_MODELS)}")
+    return mode
+
+
+def check_kinematics(
+    joints: npt.ArrayLike | None, kinematics: Chain | None, T_base_gripper: Array
+) -> Array | None:
+    """The joint readings (n, dof) checked against the chain and the robot poses, or None
+    without joints: InputError for joints without a chain (or the reverse), a wrong shape, a
+    non-finite reading, or a pose where the chain's forward kinematics of the readings is more
+    than :data:`CONSISTENCY_DEG` / :data:`CONSISTENCY_MM` from the reported pose."""
+    if joints is None and kinematics is None:
+        return None
+    if joints is None or kinematics is None:
+        raise InputError(
+            "joints= and kinematics= go together: the joint readings of each robot pose and the "
+            "robot's chain (handeye.Chain, e.g. from a URDF)"
+        )
+    if not isinstance(kinematics, Chain):
+        raise InputError(f"kinematics must be a handeye.Chain; got {type(kinematics).__name__}")
+    q = kinematics.check_joints(joints, len(T_base_gripper))
+    G = kinematics.forward(q)
+    deg = np.degrees(rotation_distance(G[:, :3, :3], T_base_gripper[:, :3, :3]))
+    mm = 1e3 * translation_distance(G, T_base_gripper)
+    bad = np.flatnonzero((deg > CONSISTENCY_DEG) | (mm > CONSISTENCY_MM))
+    if len(bad):
+        i = int(bad[0])
+        raise InputError(
+            f"pose {i}: the forward kinematics of {kinematics.name} at its joint readings is "
+            f"{mm[i]:.3g} mm / {deg[i]:.3g} deg from the robot pose ({len(bad)} of {len(G)} "
+            f"poses beyond {CONSISTENCY_MM:g} mm / {CONSISTENCY_DEG:g} deg): the wrong base or "
+            "tip link, the joints in another order, or in degrees?"
+        )
+    return q
+
+
+def _link_errors(chain: Chain, fit: LinkFit) -> tuple[dict[str, Any], ...]:
+    """Each inner link's error of ``fit``: which joints it joins, its rotation vector (deg) and
+    translation (mm)."""
+    if fit.errors is None:
+        return ()
+    names = chain.joint_names
+    return tuple(
+        {
+            "after": names[j],
+            "before": names[j + 1],
+            "rotation_deg": np.degrees(rotvec_from_matrix(E[:3, :3])).tolist(),
+            "translation_mm": (1e3 * E[:3, 3]).tolist(),
+        }
+        for j, E in enumerate(fit.errors)
+    )
+
+
+def _chosen(choice: RobotModelChoice, mode: str) -> tuple[str, str]:
+    """The name and the reason: the choice under ``auto``; ``poses`` as asked; under ``links``
+    the link model that predicts best."""
+    if mode == "poses":
+        return "poses", "robot_model='poses': the poses as reported"
+    if mode == "links" and choice.chosen == "poses":
+        links = [name for name in choice.fits if name != "poses"]
+        best = min(links, key=lambda name: float(np.sum(choice.fits[name].held_out)))
+        return best, "robot_model='links': the link model that predicts the held-out poses best"
+    return choice.chosen, choice.reason
+
+
+def _record(chain: Chain, choice: RobotModelChoice, mode: str, chosen: str, why: str) -> RobotModel:
+    candidates = []
+    for name, fit in choice.fits.items():
+        total, se = choice.difference(name)
+        candidates.append(
+            {
+                "name": name,
+                "prior": None
+                if fit.prior is None
+                else {
+                    "rotation_deg": float(np.degrees(fit.prior[0])),
+                    "translation_mm": 1e3 * fit.prior[1],
+                },
+                "held_out_sum": float(np.sum(fit.held_out)),
+                "difference": total,
+                "standard_error": se,
+                "camera_noise": {
+                    "rotation_deg": float(np.degrees(fit.levels[0])),
+                    "translation_mm": 1e3 * fit.levels[1],
+                },
+            }
+        )
+    return RobotModel(
+        chain=chain.name,
+        joint_names=chain.joint_names,
+        mode=mode,
+        chosen=chosen,
+        reason=why,
+        n=len(choice.fits["poses"].held_out),
+        candidates=tuple(candidates),
+        link_errors=_link_errors(chain, choice.fits[chosen]),
+    )
+
+
+def with_robot_model(
+    calibration: Calibration, joints: Array, chain: Chain, mode: str = "auto"
+) -> Calibration:
+    """``calibration`` (an ``auto`` result) with the robot's error model chosen from the joint
+    readings (module docstring): the record alone when the poses as reported are chosen, else
+    X, Y, covariance, uncertainty, residuals and flange poses of the chosen link model."""
+    cal = calibration
+    if cal.observability is not None and cal.observability.rank_deficiency:
+        return cal.with_warnings(
+            "the robot's link model needs motions that determine X; the poses as reported are used"
+        )
+    assert cal.T_cam_target is not None and cal.noise is not None
+    inl = cal.inliers
+    m = cal.noise.model
+    choice = choose_robot_model(
+        chain,
+        joints[inl],
+        cal.T_cam_target[inl],
+        cal.setup,
+        cal.X,
+        cal.Y,
+        (m.camera_rotation, m.camera_translation),
+    )
+    chosen, why = _chosen(choice, mode)
+    record = _record(chain, choice, mode, chosen, why)
+    if chosen == "poses":
+        return replace(cal, robot_model=record)
+    fit = choice.fits[chosen]
+    uncertainty = Uncertainty.over_poses(fit.information, fit.covariance, fit.leave_one_out)
+    covariance = fit.covariance if uncertainty.adequate else jackknife_covariance(fit.leave_one_out)
+    G = chain.forward(joints, fit.errors)
+    loss = cal.refinement.loss if cal.refinement is not None else "none"
+    message = "converged" if fit.converged else "the link model's fit did not converge"
+    return replace(
+        cal,
+        X=fit.X,
+        Y=fit.Y,
+        covariance_X=covariance[0:6, 0:6],
+        covariance_Y=covariance[6:12, 6:12],
+        residuals=pose_residuals(G, cal.T_cam_target, fit.X, fit.Y, cal.setup, inl),
+        T_base_gripper=G,
+        refinement=Refinement(fit.iterations, fit.converged, message, fit.cost, loss),
+        uncertainty=uncertainty,
+        robot_model=record,
+    )

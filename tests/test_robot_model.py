@@ -1,0 +1,236 @@
+"""The robot's kinematic chain and its link-error model (handeye.estimation.kinematics,
+handeye.robot_model): the chain against the DH tables, the Jacobian against finite differences,
+recovery of X when the links are off, the choice by held-out prediction, and bad input."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+import handeye
+from handeye.estimation.engine import State, retract
+from handeye.estimation.kinematics import Chain, LinkProblem, choose_robot_model
+from handeye.geometry import (
+    matrix_from_rotvec,
+    rotvec_from_matrix,
+    tangent_difference,
+    transform_from,
+    transform_inverse,
+)
+from handeye.sim.arms import ARMS
+from handeye.sim.trajectories import add_noise
+
+SETUPS = ("eye-in-hand", "eye-to-hand")
+
+
+def chain_of(name: str) -> Chain:
+    arm = ARMS[name]
+    return Chain.from_dh(arm.convention, arm.a, arm.d, arm.alpha, arm.offset, arm.flange, name=name)
+
+
+def small_transforms(gen: np.random.Generator, k: int, deg: float, mm: float) -> np.ndarray:
+    return np.array(
+        [
+            transform_from(
+                matrix_from_rotvec(np.radians(deg) * gen.standard_normal(3)),
+                mm / 1e3 * gen.standard_normal(3),
+            )
+            for _ in range(k)
+        ]
+    )
+
+
+def rig(
+    name: str,
+    n: int,
+    setup: str,
+    seed: int,
+    *,
+    link_deg: float = 0.05,
+    link_mm: float = 0.5,
+    camera: tuple[float, float] = (0.05, 0.5),
+    reading_deg: float = 0.0,
+) -> dict:
+    """Joint readings of a chain whose inner links are off by ``E`` (random, of the given
+    sizes), the camera's poses of the target through the TRUE chain with noise, and X, Y. No
+    part of ``E`` is one that X or Y absorb (``E_1`` is exact; ``E_{n-1}`` neither turns about
+    nor moves along the last joint's axis, z), so the X the data determine is X itself."""
+    chain, gen = chain_of(name), np.random.default_rng(seed)
+    arm = ARMS[name]
+    q = arm.home + gen.uniform(-0.6, 0.6, (n, chain.dof))
+    E = small_transforms(gen, chain.dof - 1, link_deg, link_mm)
+    E[0] = np.eye(4)
+    w = rotvec_from_matrix(E[-1, :3, :3])
+    E[-1] = transform_from(matrix_from_rotvec(w * [1.0, 1.0, 0.0]), E[-1, :3, 3] * [1.0, 1.0, 0.0])
+    G = chain.forward(q, E)
+    X = transform_from(matrix_from_rotvec(gen.normal(0, 0.3, 3)), gen.normal(0, 0.05, 3))
+    centre = G[:, :3, 3].mean(axis=0)
+    below = centre + np.array([0.0, 0.0, -0.5])
+    Y = transform_from(matrix_from_rotvec(gen.normal(0, 0.3, 3)), below)
+    if setup == "eye-in-hand":  # G X C = Y
+        C = transform_inverse(X) @ transform_inverse(G) @ Y
+    else:  # G X = Y C
+        C = transform_inverse(Y) @ G @ X
+    C = add_noise(C, np.radians(camera[0]), camera[1] / 1e3, gen)
+    readings = q + np.radians(reading_deg) * gen.standard_normal(q.shape)
+    return {"chain": chain, "q": readings, "G": chain.forward(readings), "C": C, "X": X, "Y": Y}
+
+
+@pytest.mark.parametrize("name", sorted(ARMS))
+def test_chain_is_the_dh_table(name: str) -> None:
+    arm = replace(ARMS[name], offset=np.linspace(-0.01, 0.02, ARMS[name].dof))
+    chain = Chain.from_dh(arm.convention, arm.a, arm.d, arm.alpha, arm.offset, arm.flange)
+    q = np.random.default_rng(0).uniform(-2.0, 2.0, (7, arm.dof))
+    np.testing.assert_allclose(chain.forward(q), arm.forward(q), atol=1e-12)
+
+
+def test_partials_rebuild_the_flange_pose() -> None:
+    chain, gen = chain_of("panda"), np.random.default_rng(1)
+    q = gen.uniform(-1, 1, (4, chain.dof))
+    E = small_transforms(gen, chain.dof - 1, 1.0, 5.0)
+    G, after = chain.partials(q, E)
+    for i in range(chain.dof - 1):  # G = (O_0 Rot_1 .. O_{i+1}) E_i S_i
+        T = np.broadcast_to(chain.links[0], (4, 4, 4))
+        for j in range(i + 1):
+            R = np.eye(4)
+            R[:3, :3] = matrix_from_rotvec(q[0, j] * chain.axes[j])
+            T = T @ R @ chain.links[j + 1] @ (E[j] if j < i else np.eye(4))
+        np.testing.assert_allclose(T[0] @ E[i] @ after[0, i], G[0], atol=1e-12)
+
+
+@pytest.mark.parametrize("setup", SETUPS)
+def test_link_problem_jacobian_matches_finite_differences(setup: str) -> None:
+    d = rig("panda", 8, setup, 2)
+    gen = np.random.default_rng(3)
+    problem = LinkProblem(d["chain"], d["q"], d["C"], setup, (1e-3, 1e-3), (1e-3, 1e-3))
+    E = small_transforms(gen, d["chain"].dof - 1, 0.5, 10.0)
+    state = State((d["X"], d["Y"], *E))
+    lin = problem.linearize(state, problem.evaluate(state))
+    numeric, h = np.zeros_like(lin.Jg), 1e-7
+    for k in range(lin.Jg.shape[2]):
+        step = np.zeros(lin.Jg.shape[2])
+        step[k] = h
+        plus = problem.evaluate(retract(problem.blocks, state, step, None)).rows
+        minus = problem.evaluate(retract(problem.blocks, state, -step, None)).rows
+        numeric[:, :, k] = (plus - minus) / (2 * h)
+    assert np.max(np.abs(numeric - lin.Jg)) < 1e-5 * np.max(np.abs(lin.Jg))
+
+
+@pytest.mark.parametrize("setup", SETUPS)
+def test_links_model_recovers_X_that_the_poses_model_misses(setup: str) -> None:
+    """A nearly exact camera: the links' error is all that is left. The poses as reported put
+    it into X; the link model takes it out."""
+    d = rig("ur5e", 30, setup, 4, camera=(0.002, 0.02))
+    kw = {"setup": setup, "joints": d["q"], "kinematics": d["chain"]}
+    plain = handeye.calibrate(d["G"], d["C"], setup=setup)
+    cal = handeye.calibrate(d["G"], d["C"], **kw)
+    assert cal.robot_model is not None and cal.robot_model.chosen.startswith("links")
+    plain_mm = 1e3 * np.linalg.norm(plain.X[:3, 3] - d["X"][:3, 3])
+    links_mm = 1e3 * np.linalg.norm(cal.X[:3, 3] - d["X"][:3, 3])
+    assert plain_mm > 0.2 and links_mm < 0.05 and links_mm < plain_mm / 5
+    assert cal.residuals.translation_rms_mm < plain.residuals.translation_rms_mm / 5
+    # the flange poses of the corrected chain are the true ones
+    np.testing.assert_allclose(
+        cal.T_base_gripper[:, :3, 3],
+        d["chain"].forward(d["q"], None)[:, :3, 3],
+        atol=2e-3,
+    )
+
+
+def test_choice_keeps_the_poses_when_the_links_are_right() -> None:
+    """White reading noise on an exact chain: no link model predicts better (held-out), so the
+    poses are kept in most sets; with the links off by 0.05 deg / 0.5 mm, a link model wins."""
+    kept = won = 0
+    for seed in range(12):
+        for link, counter in ((0.0, "kept"), (0.05, "won")):
+            d = rig(
+                "iiwa14",
+                20,
+                SETUPS[seed % 2],
+                100 + seed,
+                link_deg=link,
+                link_mm=10 * link,
+                reading_deg=0.01,
+            )
+            plain = handeye.calibrate(d["G"], d["C"], setup=SETUPS[seed % 2])
+            m = plain.noise.model
+            choice = choose_robot_model(
+                d["chain"],
+                d["q"],
+                d["C"],
+                SETUPS[seed % 2],
+                plain.X,
+                plain.Y,
+                (m.camera_rotation, m.camera_translation),
+            )
+            if counter == "kept":
+                kept += choice.chosen == "poses"
+            else:
+                won += choice.chosen != "poses"
+    assert kept >= 8 and won >= 9, (kept, won)
+
+
+def test_reported_sigma_of_the_link_model_matches_the_spread() -> None:
+    """Over 16 sets with links off, the X errors' squared Mahalanobis distances under the
+    reported covariance average near 6 (their degrees of freedom)."""
+    d2 = []
+    for seed in range(16):
+        setup = SETUPS[seed % 2]
+        d = rig("ur5e", 25, setup, 200 + seed, reading_deg=0.005)
+        cal = handeye.calibrate(d["G"], d["C"], setup=setup, joints=d["q"], kinematics=d["chain"])
+        e = tangent_difference(d["X"], cal.X)
+        d2.append(float(e @ np.linalg.solve(cal.covariance_X, e)))
+    assert 3.0 < np.mean(d2) < 12.0, d2
+
+
+def test_robot_model_options_and_record() -> None:
+    d = rig("ur5e", 20, "eye-in-hand", 5)
+    kw = {"joints": d["q"], "kinematics": d["chain"]}
+    plain = handeye.calibrate(d["G"], d["C"])
+    poses = handeye.calibrate(d["G"], d["C"], robot_model="poses", **kw)
+    np.testing.assert_array_equal(poses.X, plain.X)  # bit for bit
+    assert poses.robot_model is not None and poses.robot_model.chosen == "poses"
+    links = handeye.calibrate(d["G"], d["C"], robot_model="links", **kw)
+    assert links.robot_model is not None and links.robot_model.chosen.startswith("links")
+    out = json.loads(json.dumps(links.to_dict(), allow_nan=False))
+    rm = out["robot_model"]
+    assert rm["mode"] == "links" and rm["held_out"]["n"] == 20
+    assert rm["candidates"][0]["name"] == "poses"
+    assert len(rm["link_errors"]) == d["chain"].dof - 1
+    assert all(len(e["rotation_deg"]) == 3 for e in rm["link_errors"])
+    assert "links" in rm["chosen"] and rm["reason"]
+
+
+def test_bad_joint_input_says_what_and_where() -> None:
+    d = rig("ur5e", 10, "eye-in-hand", 6)
+    G, C, q, chain = d["G"], d["C"], d["q"], d["chain"]
+    with pytest.raises(handeye.InputError, match="go together"):
+        handeye.calibrate(G, C, joints=q)
+    with pytest.raises(handeye.InputError, match=r"joints must be \(10, 6\)"):
+        handeye.calibrate(G, C, joints=q[:, :5], kinematics=chain)
+    bad = q.copy()
+    bad[3, 2] = np.nan
+    with pytest.raises(handeye.InputError, match="pose 3, joint_3"):
+        handeye.calibrate(G, C, joints=bad, kinematics=chain)
+    with pytest.raises(handeye.InputError, match=r"pose 0: .* in degrees"):
+        handeye.calibrate(G, C, joints=np.degrees(q), kinematics=chain)
+    with pytest.raises(handeye.InputError, match="unknown robot_model"):
+        handeye.calibrate(G, C, joints=q, kinematics=chain, robot_model="dh")
+    with pytest.raises(handeye.InputError, match="method='auto'"):
+        handeye.calibrate(G, C, joints=q, kinematics=chain, method="tsai")
+    with pytest.raises(handeye.InputError, match="scale='fixed'"):
+        handeye.calibrate(G, C, joints=q, kinematics=chain, scale="estimate")
+    with pytest.raises(handeye.InputError, match=r"handeye\.Chain"):
+        handeye.calibrate(G, C, joints=q, kinematics="ur5e")  # type: ignore[arg-type]
+
+
+def test_chain_rejects_malformed_tables() -> None:
+    with pytest.raises(handeye.InputError, match="n >= 2"):
+        Chain(np.stack([np.eye(4)] * 2), np.array([[0.0, 0.0, 1.0]]))
+    with pytest.raises(handeye.InputError, match="non-zero"):
+        Chain(np.stack([np.eye(4)] * 3), np.zeros((2, 3)))
+    with pytest.raises(handeye.InputError, match="unknown DH convention"):
+        Chain.from_dh("craig", [0, 0], [0, 0], [0, 0])
