@@ -6,15 +6,15 @@ systematic: the same at the same joints, correlated over the workspace, not the 
 ``auto`` assumes. Given the joint readings and the chain (:class:`~handeye.estimation.kinematics.
 Chain`), :func:`with_robot_model` fits the candidates of
 :func:`~handeye.estimation.kinematics.choose_robot_model` on ``auto``'s inliers, from its X and Y:
-the poses as reported (the links held nominal), and the inner link errors estimated under
-priors of growing size; each pose's camera measurement is predicted by the fit without it (one
-Gauss-Newton step) and a candidate with more freedom is chosen only when it predicts better by
-more than one standard error of the difference. The result carries the choice, the held-out
-figures of every candidate and the link errors (``robot_model`` in the JSON); with a link model
-chosen, X, Y, their covariance (marginal over the link errors; the jackknife over the poses when
-the adequacy test fails) and the residuals are those of its fit, and the flange poses those of
-the corrected chain. The part of the arm's error that is the same at every pose in the flange
-frame (or the base frame) stays in X (Y): no data can tell it from them.
+the poses as reported (the links held nominal), and the inner link errors estimated under a
+Gaussian prior whose size is estimated too (empirical Bayes); each pose's camera measurement is
+predicted by the fit without it (one Gauss-Newton step) and the link model is chosen only when
+it predicts better by more than one standard error of the difference. The result carries the
+choice, the held-out figures of both and the link errors (``robot_model`` in the JSON); with
+the link model chosen, X, Y, their covariance (marginal over the link errors; the jackknife over
+the poses when the adequacy test fails) and the residuals are those of its fit, and the flange
+poses those of the corrected chain. The part of the arm's error that is the same at every pose
+in the flange frame (or the base frame) stays in X (Y): no data can tell it from them.
 """
 
 from __future__ import annotations
@@ -116,15 +116,10 @@ def _link_errors(chain: Chain, fit: LinkFit) -> tuple[dict[str, Any], ...]:
 
 
 def _chosen(choice: RobotModelChoice, mode: str) -> tuple[str, str]:
-    """The name and the reason: the choice under ``auto``; ``poses`` as asked; under ``links``
-    the link model that predicts best."""
-    if mode == "poses":
-        return "poses", "robot_model='poses': the poses as reported"
-    if mode == "links" and choice.chosen == "poses":
-        links = [name for name in choice.fits if name != "poses"]
-        best = min(links, key=lambda name: float(np.sum(choice.fits[name].held_out)))
-        return best, "robot_model='links': the link model that predicts the held-out poses best"
-    return choice.chosen, choice.reason
+    """The name and the reason: the choice under ``auto``, else the model asked for."""
+    if mode == "auto":
+        return choice.chosen, choice.reason
+    return mode, f"robot_model={mode!r}, as asked"
 
 
 def _record(chain: Chain, choice: RobotModelChoice, mode: str, chosen: str, why: str) -> RobotModel:

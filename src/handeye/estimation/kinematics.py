@@ -21,8 +21,9 @@ the flange moves with the joints, and only they are estimated (a joint zero offs
 ``i + 1`` is the rotation of ``E_i`` about ``a_{i+1}``). Directions of the ``E_i`` that the data
 cannot tell apart (an offset along a joint axis moved from one link to the next) are held by a
 Gaussian prior ``E_i ~ N(0, diag(s_rot^2 I, s_trans^2 I))`` (a calibrated industrial arm: a few
-hundredths of a degree, a few tenths of a millimetre), whose size :func:`choose_robot_model`
-chooses by held-out prediction.
+hundredths of a degree, a few tenths of a millimetre), whose size is estimated from the data
+(:func:`estimate_prior`, empirical Bayes); :func:`choose_robot_model` chooses between this model
+and the poses as reported by held-out prediction.
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ from handeye.estimation.engine import (
     Linearization,
     RobustLoss,
     SE3Block,
+    Solution,
     State,
     covariance_of,
     hat_diagonal,
@@ -58,14 +60,17 @@ from handeye.geometry import (
 )
 
 __all__ = [
-    "PRIOR_LEVELS",
+    "PRIOR_RANGE",
+    "PRIOR_ROUNDS",
+    "PRIOR_START",
+    "PRIOR_TOLERANCE",
     "Chain",
     "LinkFit",
     "LinkProblem",
     "RobotModelChoice",
     "choose_robot_model",
+    "estimate_prior",
     "fit_links",
-    "prior_name",
 ]
 
 Array = NDArray[np.float64]
@@ -229,11 +234,16 @@ class Chain:
 # the fit: X, Y and the inner link errors from the joint readings and the camera
 
 
-#: The prior sizes of the link errors tried by :func:`choose_robot_model`, (rotation rad,
-#: translation m) per axis and link, in order of freedom: 0.01 deg / 0.1 mm up to 0.3 deg / 3 mm.
-PRIOR_LEVELS: tuple[tuple[float, float], ...] = tuple(
-    (np.radians(0.01) * k, 1e-4 * k) for k in (1.0, 3.0, 10.0, 30.0)
+#: Where the prior size of the link errors (rotation rad, translation m, per axis and link)
+#: starts (a calibrated industrial arm: 0.03 deg, 0.3 mm), and the range its estimate is held in.
+PRIOR_START: tuple[float, float] = (float(np.radians(0.03)), 3e-4)
+PRIOR_RANGE: tuple[tuple[float, float], tuple[float, float]] = (
+    (float(np.radians(1e-3)), 1e-6),
+    (float(np.radians(1.0)), 1e-2),
 )
+#: The outer loop of the prior's estimate: at most so many rounds, until it moves by less than
+#: the tolerance (relative).
+PRIOR_ROUNDS, PRIOR_TOLERANCE = 10, 0.02
 
 
 @dataclass(frozen=True)
@@ -383,6 +393,25 @@ class LinkProblem:
         return change
 
 
+def estimate_prior(problem: LinkProblem, solution: Solution) -> tuple[float, float]:
+    r"""The prior's size from the fit (empirical Bayes, the evidence's fixed point): for the
+    rotation and the translation rows of the links' priors, ``s^2 = |E|^2 / gamma`` with
+    ``gamma = 3k - sum h`` the number of link parameters the camera determines (``h`` the
+    priors' leverages: 1 where the prior alone holds a direction), held in :data:`PRIOR_RANGE`."""
+    assert problem.prior is not None
+    n, k = len(problem.q), problem.k
+    ev = solution.evaluation
+    lin = problem.linearize(solution.state, ev)
+    h, _ = hat_diagonal(lin, solution.weights, normal_equations(lin, ev, solution.weights, 0.0))
+    rows = ev.rows[n:] * np.repeat(np.asarray(problem.prior), 3)
+    size = [
+        np.sqrt(np.sum(rows[:, c] ** 2) / max(3 * k - float(np.sum(h[n:, c])), 0.5))
+        for c in (slice(0, 3), slice(3, 6))
+    ]
+    (r0, t0), (r1, t1) = PRIOR_RANGE
+    return float(np.clip(size[0], r0, r1)), float(np.clip(size[1], t0, t1))
+
+
 def fit_links(
     chain: Chain,
     joints: Array,
@@ -391,20 +420,32 @@ def fit_links(
     X0: Array,
     Y0: Array,
     levels: tuple[float, float],
-    prior: tuple[float, float] | None,
+    prior: tuple[float, float] | str | None,
     metric: tuple[float, float],
     *,
     max_iterations: int = 50,
 ) -> LinkFit:
-    """The fit of :class:`LinkProblem` from ``X0``, ``Y0`` and nominal links (``prior`` None:
-    the links held nominal), and its one-step leave-one-pose-out figures
-    (:func:`~handeye.estimation.engine.leave_one_out`; the prior rows are never left out): the
-    held-out camera residual of pose ``v`` is ``eps_v + J_v d_v``, its squared norm whitened by
-    ``metric`` (rotation rad, translation m: one metric for every candidate of a choice)."""
-    problem = LinkProblem(chain, joints, T_cam_target, setup, levels, prior)
-    start = State((X0, Y0, *(np.eye(4) for _ in range(problem.k))))
+    """The fit of :class:`LinkProblem` from ``X0``, ``Y0`` and nominal links, and its one-step
+    leave-one-pose-out figures (:func:`~handeye.estimation.engine.leave_one_out`; the prior rows
+    are never left out): the held-out camera residual of pose ``v`` is ``eps_v + J_v d_v``, its
+    squared norm whitened by ``metric`` (rotation rad, translation m: one metric for every
+    candidate of a choice). ``prior``: None (the links held nominal), a size, or
+    ``"estimated"``: from :data:`PRIOR_START`, the fit and :func:`estimate_prior` in turn until
+    the size settles (:data:`PRIOR_ROUNDS`, :data:`PRIOR_TOLERANCE`)."""
+    size = PRIOR_START if prior == "estimated" else prior
+    assert not isinstance(size, str)
+    problem = LinkProblem(chain, joints, T_cam_target, setup, levels, size)
+    state = State((X0, Y0, *(np.eye(4) for _ in range(problem.k))))
     fixed = problem.gauge() if problem.k else None
-    sol = least_squares(problem, start, fixed=fixed, max_iterations=max_iterations)
+    sol = least_squares(problem, state, fixed=fixed, max_iterations=max_iterations)
+    for _ in range(PRIOR_ROUNDS if prior == "estimated" else 0):
+        new = estimate_prior(problem, sol)
+        assert problem.prior is not None
+        moved = float(np.max(np.abs(np.log(np.divide(new, problem.prior)))))
+        problem.prior = new
+        sol = least_squares(problem, sol.state, fixed=fixed, max_iterations=max_iterations)
+        if moved < PRIOR_TOLERANCE:
+            break
     n = len(joints)
     groups = np.r_[np.arange(n), np.full(problem.k, n)].astype(np.int64)
     steps = leave_one_out(problem, sol, fixed=fixed, groups=groups)[:n]
@@ -418,7 +459,7 @@ def fit_links(
         Y=sol.state.globals[1],
         errors=E,
         levels=(float(problem.levels[0]), float(problem.levels[1])),
-        prior=prior,
+        prior=problem.prior,
         G=chain.forward(joints, E),
         covariance=cov,
         information=np.asarray(np.linalg.pinv(cov, hermitian=True), dtype=np.float64),
@@ -433,8 +474,8 @@ def fit_links(
 @dataclass(frozen=True)
 class RobotModelChoice:
     """What :func:`choose_robot_model` did: every candidate's fit by name (``"poses"``: the
-    links held nominal; ``"links"`` with a prior size: the inner link errors estimated), the
-    chosen name and why."""
+    links held nominal; ``"links"``: the inner link errors estimated), the chosen name and
+    why."""
 
     fits: dict[str, LinkFit]
     chosen: str
@@ -447,13 +488,6 @@ class RobotModelChoice:
         return float(np.sum(d)), float(np.sqrt(len(d) * np.var(d, ddof=1)))
 
 
-def prior_name(prior: tuple[float, float] | None) -> str:
-    """``"poses"``, or ``"links 0.03 deg / 0.3 mm"`` for a prior size."""
-    if prior is None:
-        return "poses"
-    return f"links {np.degrees(prior[0]):.2g} deg / {1e3 * prior[1]:.2g} mm"
-
-
 def choose_robot_model(
     chain: Chain,
     joints: Array,
@@ -462,31 +496,29 @@ def choose_robot_model(
     X0: Array,
     Y0: Array,
     levels: tuple[float, float],
-    *,
-    priors: tuple[tuple[float, float], ...] = PRIOR_LEVELS,
 ) -> RobotModelChoice:
     """The robot's error model chosen by held-out prediction of the camera poses: the links held
-    nominal, then each prior size of :data:`PRIOR_LEVELS` in order of freedom; a candidate with
-    more freedom replaces the current choice only when it predicts the left-out poses better by
-    more than the standard error of the difference (the one-standard-error rule: held-out
-    prediction never favours freedom for its own sake, as the in-sample fit does). ``levels``
-    (the camera's, rad and m) start the fits and are the common metric of the held-out errors."""
-    base = fit_links(chain, joints, T_cam_target, setup, X0, Y0, levels, None, levels)
-    fits = {"poses": base}
-    chosen, reason = "poses", "no link model predicts the held-out poses better"
-    for prior in priors:
-        name = prior_name(prior)
-        warm = fits[chosen]
-        fits[name] = fit_links(
-            chain, joints, T_cam_target, setup, warm.X, warm.Y, warm.levels, prior, levels
+    nominal (``"poses"``) or their errors estimated under a prior of estimated size
+    (``"links"``); the link model, which has more freedom, is chosen only when it predicts the
+    left-out poses better by more than the standard error of the difference (the
+    one-standard-error rule: held-out prediction never favours freedom for its own sake, as the
+    in-sample fit does). ``levels`` (the camera's, rad and m) start the fits and are the common
+    metric of the held-out errors."""
+    poses = fit_links(chain, joints, T_cam_target, setup, X0, Y0, levels, None, levels)
+    links = fit_links(
+        chain, joints, T_cam_target, setup, poses.X, poses.Y, poses.levels, "estimated", levels
+    )
+    choice = RobotModelChoice({"poses": poses, "links": links}, "poses", "")
+    total, se = choice.difference("links")
+    if total < -se:
+        reason = (
+            f"the link model predicts the held-out poses better than the poses as reported by "
+            f"{-total / max(se, 1e-300):.1f} standard errors of the difference (a model with more "
+            "freedom must beat a simpler one by more than one)"
         )
-        choice = RobotModelChoice(fits, chosen, reason)
-        total, se = choice.difference(name, chosen)
-        if total < -se:
-            reason = (
-                f"predicts the held-out poses better than {chosen} by "
-                f"{-total / max(se, 1e-300):.1f} standard errors of the difference (a model with "
-                "more freedom must beat a simpler one by more than one)"
-            )
-            chosen = name
-    return RobotModelChoice(fits, chosen, reason)
+        return RobotModelChoice(choice.fits, "links", reason)
+    reason = (
+        "the link model does not predict the held-out poses better than the poses as reported "
+        f"by more than one standard error of the difference ({-total:.3g} against {se:.3g})"
+    )
+    return RobotModelChoice(choice.fits, "poses", reason)

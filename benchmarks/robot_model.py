@@ -1,0 +1,182 @@
+"""The robot's link model on simulated real arms: handeye with the joint readings against
+``auto`` on the poses and every OpenCV method.
+
+The pose sets of ``benchmarks/real_arms.py`` (``handeye.sim.simulate_arm``: a UR5e, a Franka
+Panda and a KUKA iiwa 14 whose true links are off by joint zero offsets, link-length and twist
+errors; the robot reports the nominal kinematics of its joint readings). Per set, on the same
+data:
+
+- ``auto``: ``handeye.calibrate`` on the reported poses (white pose noise);
+- ``joints``: ``handeye.calibrate(..., joints=readings, kinematics=arm.chain())``, the robot's
+  error model chosen by held-out prediction (``robot_model="auto"``: the poses as reported or
+  the chain's inner link errors under a prior; ``handeye.robot_model``);
+- ``links``: the same with ``robot_model="links"`` (a link model always);
+- every OpenCV method (``real_arms.opencv_all``).
+
+X is scored against the physical truth and against the EFFECTIVE truth ``X_eff = R X``
+(``ArmData.effective_X``: the part of the arm's error that is the same at every pose in the
+flange frame, which no data can tell from X, taken into the truth). Reported per configuration:
+median X errors (deg / mm) against both truths, the ratios to the best OpenCV method (the best of
+each column, chosen after the fact; targets: translation <= 0.8, rotation <= 1.0), the share of
+sets whose effective truth is inside the reported 95% ellipsoid of X (target 90-97%), the models
+chosen, and the time of a calibration with the joints.
+
+Run: ``python benchmarks/robot_model.py [--sets 200] [--poses 10 20 40] [--arms ...]
+[--setups ...] [--levels realistic] [--processes 2] [--smoke]``.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")  # one thread per worker: the pool gives the parallelism
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from collections import Counter  # noqa: E402
+from concurrent.futures import ProcessPoolExecutor  # noqa: E402
+from typing import Any  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+import handeye  # noqa: E402
+from handeye.sim.arms import ARMS, simulate_arm  # noqa: E402
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from real_arms import (  # noqa: E402
+    CHI2_6_95,
+    COVERAGE,
+    LEVELS,
+    SETUPS,
+    TARGET_ROTATION,
+    TARGET_TRANSLATION,
+    opencv_all,
+    tangent_error,
+    x_errors,
+)
+
+OURS = ("auto", "joints", "links")
+TRUTHS = ("physical", "effective")
+
+
+def run_set(task: tuple[str, str, int, str, int]) -> dict[str, Any]:
+    """One set: the errors of every method against both truths, ours' coverage and choice."""
+    arm, setup, n, level_name, seed = task
+    level = LEVELS[level_name]
+    key = [list(ARMS).index(arm), SETUPS.index(setup), n, list(LEVELS).index(level_name), seed, 7]
+    d = simulate_arm(
+        arm,
+        n,
+        setup=setup,
+        errors=level.arm,
+        camera_rotation_deg=level.camera_rotation_deg,
+        camera_translation_mm=level.camera_translation_mm,
+        rng=np.random.default_rng(key),
+    )
+    truths = {"physical": d.X, "effective": d.effective_X}
+    chain = ARMS[arm].chain()
+    estimates: dict[str, np.ndarray] = {}
+    out: dict[str, Any] = {"inside": {}, "chosen": None, "seconds": np.nan}
+    for name, options in (
+        ("auto", {}),
+        ("joints", {"joints": d.joint_readings, "kinematics": chain}),
+        ("links", {"joints": d.joint_readings, "kinematics": chain, "robot_model": "links"}),
+    ):
+        start = time.perf_counter()
+        try:
+            cal = handeye.calibrate(d.T_base_gripper, d.T_cam_target, setup=setup, **options)
+        except handeye.HandEyeError:
+            estimates[name] = np.full((4, 4), np.nan)
+            continue
+        if name == "joints":
+            out["seconds"] = time.perf_counter() - start
+            out["chosen"] = cal.robot_model.chosen if cal.robot_model else None
+        estimates[name] = cal.X
+        e = tangent_error(cal.X, d.effective_X)
+        out["inside"][name] = float(e @ np.linalg.pinv(cal.covariance_X) @ e) <= CHI2_6_95
+    for name, X in opencv_all(d.T_base_gripper, d.T_cam_target, setup).items():
+        estimates[f"OpenCV {name}"] = X
+    out["errors"] = {
+        truth: {name: x_errors(X, T) for name, X in estimates.items()}
+        for truth, T in truths.items()
+    }
+    return out
+
+
+def table(cells: list[tuple[tuple[str, str, int], list[dict[str, Any]]]], level: str) -> None:
+    """The summary: per configuration and truth, ours against the best OpenCV method."""
+    print(f"\n### {level}: X error, median over the sets (rotation deg / translation mm)\n")
+    print(
+        "| arm | setup | poses | truth | auto | joints (chosen) | links | best OpenCV rot | "
+        "best OpenCV trans | joints / best: rot | joints / best: trans | targets | "
+        "95% ellipsoid holds X_eff: auto / joints / links | models chosen | s per calibration |"
+    )
+    print("|---|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---|---|---|---:|")
+    for (arm, setup, n), results in cells:
+        for truth in TRUTHS:
+            med = {
+                name: np.nanmedian([r["errors"][truth][name] for r in results], axis=0)
+                for name in results[0]["errors"][truth]
+            }
+            cv = [name for name in med if name.startswith("OpenCV")]
+            best_r = min(cv, key=lambda m: med[m][0])
+            best_t = min(cv, key=lambda m: med[m][1])
+            rr, rt = med["joints"][0] / med[best_r][0], med["joints"][1] / med[best_t][1]
+            met = (
+                f"t {'met' if rt <= TARGET_TRANSLATION else 'missed'}, "
+                f"r {'met' if rr <= TARGET_ROTATION else 'missed'}"
+            )
+            cover = " / ".join(
+                f"{100 * np.mean([r['inside'].get(o, False) for r in results]):.1f}" for o in OURS
+            )
+            chosen = Counter(r["chosen"] for r in results)
+            models = ", ".join(f"{k}: {v}" for k, v in sorted(chosen.items(), key=str))
+            seconds = np.nanmedian([r["seconds"] for r in results])
+            fmt = "{:.4f} / {:.3f}"
+            print(
+                f"| {arm} | {setup} | {n} | {truth} | {fmt.format(*med['auto'])} | "
+                f"{fmt.format(*med['joints'])} | {fmt.format(*med['links'])} | "
+                f"{med[best_r][0]:.4f} ({best_r[7:]}) | {med[best_t][1]:.3f} ({best_t[7:]}) | "
+                f"{rr:.2f} | {rt:.2f} | {met} | "
+                f"{cover if truth == 'effective' else '-'} | "
+                f"{models if truth == 'effective' else '-'} | "
+                f"{seconds:.2f} |"
+            )
+    lo, hi = COVERAGE
+    print(f"\nCoverage target {100 * lo:.0f}-{100 * hi:.0f}% (of the effective truth).")
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--sets", type=int, default=200)
+    p.add_argument("--poses", type=int, nargs="+", default=[10, 20, 40])
+    p.add_argument("--arms", nargs="+", default=list(ARMS), choices=list(ARMS))
+    p.add_argument("--setups", nargs="+", default=list(SETUPS), choices=list(SETUPS))
+    p.add_argument("--levels", default="realistic", choices=list(LEVELS))
+    p.add_argument("--processes", type=int, default=2)
+    p.add_argument("--smoke", action="store_true", help="two sets of one configuration")
+    args = p.parse_args()
+    if args.smoke:
+        args.sets, args.poses, args.arms, args.setups = 2, [10], args.arms[:1], SETUPS
+    configs = [(a, s, n) for a in args.arms for s in args.setups for n in args.poses]
+    tasks = [(a, s, n, args.levels, seed) for a, s, n in configs for seed in range(args.sets)]
+    start = time.perf_counter()
+    if args.processes > 1:
+        with ProcessPoolExecutor(args.processes) as pool:
+            results = list(pool.map(run_set, tasks, chunksize=4))
+    else:
+        results = [run_set(t) for t in tasks]
+    cells = [(c, results[i * args.sets : (i + 1) * args.sets]) for i, c in enumerate(configs)]
+    print(
+        f"# The robot's link model on simulated real arms ({args.levels}: "
+        f"{LEVELS[args.levels].describe()}), {args.sets} sets per configuration"
+    )
+    table(cells, args.levels)
+    print(f"\n{len(tasks)} sets in {time.perf_counter() - start:.0f} s", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
