@@ -10,8 +10,10 @@ imported by ``import handeye``: use ``from handeye import io`` (or ``handeye.io.
   an easy_handeye file.
 - :mod:`handeye.io.files`: :func:`atomic_write`, never a half-written file, and
   :func:`write_files`, a set of files written as one transaction.
-- :mod:`handeye.io.bags`: :func:`read_bag_poses` from ROS 1 and ROS 2 bags (needs ``rosbags``;
-  imported on first use).
+- :mod:`handeye.io.joints`: :class:`JointReadings`, :func:`read_joints`, :func:`write_joints`:
+  a robot's joint readings per pose (csv, json, yaml), and their pairing with robot poses.
+- :mod:`handeye.io.bags`: :func:`read_bag_poses` and :func:`read_bag_joints` from ROS 1 and ROS 2
+  bags (needs ``rosbags``; imported on first use).
 """
 
 from handeye.io.exports import (
@@ -38,6 +40,14 @@ from handeye.io.formats import (
     read_poses,
     write_poses,
 )
+from handeye.io.joints import (
+    JointReadings,
+    format_joints,
+    joints_for_poses,
+    nearest_readings,
+    read_joints,
+    write_joints,
+)
 from handeye.io.matching import Matched, match_poses
 
 __all__ = [
@@ -45,16 +55,22 @@ __all__ = [
     "FORMATS",
     "SUFFIXES",
     "BagPoses",
+    "JointReadings",
     "Matched",
     "MissingDependencyError",
     "PoseSet",
     "atomic_write",
     "easy_handeye_yaml",
+    "format_joints",
     "format_poses",
+    "joints_for_poses",
     "match_poses",
+    "nearest_readings",
     "parse_frame_pair",
     "pose_format",
+    "read_bag_joints",
     "read_bag_poses",
+    "read_joints",
     "read_poses",
     "result_text",
     "ros2_launch_snippet",
@@ -65,12 +81,13 @@ __all__ = [
     "to_yaml",
     "urdf_joint",
     "write_files",
+    "write_joints",
     "write_poses",
     "write_result",
 ]
 
 
-_BAGS = ("BagPoses", "parse_frame_pair", "read_bag_poses")
+_BAGS = ("BagPoses", "parse_frame_pair", "read_bag_joints", "read_bag_poses")
 
 
 def __getattr__(name: str) -> object:

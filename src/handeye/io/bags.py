@@ -21,6 +21,11 @@ stamps of the sparsest dynamic edge of that path, usually the one detector edge)
 ``geometry_msgs/msg/PoseStamped`` or ``TransformStamped`` topic, the pose of the target (the
 ``child_frame_id``; a ``PoseStamped`` names none) in ``header.frame_id``.
 
+**Joints.** :func:`read_bag_joints` reads a ``sensor_msgs/msg/JointState`` topic (ROS 1 also
+``sensor_msgs/JointState``): each message's ``position`` by its ``name``, reordered to the
+chain's joints (a message that lacks one of them is left out), at its header stamp. The readings
+are paired with the robot poses by :func:`handeye.io.joints.nearest_readings`.
+
 **Streams.** :func:`read_bag_streams` reads the two streams at their own stamps, unpaired,
 for a calibration that estimates or applies the time offset between them (:mod:`handeye.streams`).
 
@@ -38,7 +43,7 @@ from __future__ import annotations
 
 import difflib
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -54,13 +59,16 @@ from handeye.geometry import (
     transform_from,
     transform_inverse,
 )
+from handeye.io.joints import JointReadings
 
 __all__ = [
     "CAMERA_TYPES",
+    "JOINT_TYPES",
     "TF_TYPES",
     "BagPoses",
     "BagStreams",
     "parse_frame_pair",
+    "read_bag_joints",
     "read_bag_poses",
     "read_bag_streams",
 ]
@@ -71,6 +79,8 @@ Array = NDArray[np.float64]
 TF_TYPES = ("tf2_msgs/msg/TFMessage", "tf/msg/tfMessage")
 #: Message types accepted as a camera topic.
 CAMERA_TYPES = ("geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/TransformStamped")
+#: Message types accepted as a joints topic.
+JOINT_TYPES = ("sensor_msgs/msg/JointState",)
 #: Default ``max_gap``, in median periods of each tf edge.
 GAP_PERIODS = 3.0
 #: Quaternions whose norm differs from 1 by more than this are reported when normalised.
@@ -326,6 +336,99 @@ def read_bag_streams(
     )
 
 
+def read_bag_joints(
+    path: str | Path, topic: str, names: Sequence[str] | None = None
+) -> JointReadings:
+    """The joint readings of a ``sensor_msgs/msg/JointState`` topic, at their header stamps
+    (Unix seconds), sorted by stamp (of repeated stamps the last message is kept).
+
+    Parameters
+    ----------
+    path : str or Path
+        The bag (as :func:`read_bag_poses`).
+    topic : str
+        The JointState topic, e.g. ``/joint_states``.
+    names : sequence of str, optional
+        The chain's joints, base to flange: each message's ``position`` is taken by ``name`` in
+        this order, and messages that lack one of them (a gripper's own joint states on the
+        same topic) are left out, with a warning. Default: the names of the first message.
+
+    Raises
+    ------
+    InputError
+        No such bag, topic or type; no message; no message with every joint of ``names``
+        (naming those missing and those the topic has); a message whose ``name`` and
+        ``position`` differ in length.
+    """
+    path = Path(path)
+    stamps: list[int] = []
+    rows: list[Array] = []
+    left_out: Counter[tuple[str, ...]] = Counter()
+    with _Reader(path) as reader:
+        name = _find_topic(topic, reader.topics, path, JOINT_TYPES, "joint readings")
+        connections = [c for c in reader.connections if c.topic == name]
+        for k, msg in enumerate(_messages(reader, connections, path)):
+            found = tuple(str(n) for n in msg.name)
+            position = np.asarray(msg.position, dtype=np.float64)
+            if len(position) != len(found):
+                raise InputError(
+                    f"{path} {name} message {k}: {len(found)} names but {len(position)} positions"
+                )
+            names = found if names is None else tuple(names)
+            where = {n: j for j, n in enumerate(found)}
+            if not all(n in where for n in names):
+                left_out[found] += 1
+                continue
+            stamps.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+            rows.append(position[[where[n] for n in names]])
+    if not rows:
+        if not left_out:
+            raise InputError(f"topic {name!r} in {path} has no messages")
+        found = left_out.most_common(1)[0][0]
+        missing = [n for n in names or () if n not in found]
+        raise InputError(
+            f"topic {name!r} in {path}: no message names every joint of the chain; missing "
+            f"{', '.join(map(repr, missing))} (the messages name {', '.join(found) or 'none'})"
+        )
+    assert names is not None
+    warnings = []
+    if left_out:
+        warnings.append(
+            f"{path} {name}: left out {sum(left_out.values())} messages without every joint of "
+            f"the chain (they name {', '.join(left_out.most_common(1)[0][0]) or 'none'})"
+        )
+    ns = np.array(stamps, dtype=np.int64)
+    order = np.argsort(ns, kind="stable")
+    ns, values = ns[order], np.array(rows)[order]
+    last = np.append(ns[1:] != ns[:-1], True)
+    if not last.all():
+        warnings.append(
+            f"{path} {name}: repeated stamps, kept the last reading of each ({int(np.sum(~last))})"
+        )
+    return JointReadings(
+        names=tuple(names),
+        values=values[last],
+        stamps=_seconds(ns[last]),
+        source=f"{path} {name}",
+        warnings=warnings,
+    )
+
+
+def _messages(reader: Any, connections: list[Any], path: Path) -> Iterator[Any]:
+    """The deserialised messages of ``connections``, reading errors as :class:`InputError`."""
+    from rosbags.highlevel import AnyReaderError
+    from rosbags.rosbag1 import ReaderError as Reader1Error
+    from rosbags.rosbag2 import ReaderError as Reader2Error
+
+    if not connections:  # rosbags reads every connection when given none
+        return
+    try:
+        for connection, _, raw in reader.messages(connections=connections):
+            yield reader.deserialize(raw, connection.msgtype)
+    except (AnyReaderError, Reader1Error, Reader2Error, OSError) as exc:
+        raise InputError(f"error reading {path}: {_one_line(exc)}") from None
+
+
 def _stream(
     steps: list[tuple[_Edge, bool]],
     tree: _TfTree,
@@ -442,7 +545,13 @@ def _one_line(exc: BaseException) -> str:
     return text if len(text) <= 200 else text[:197] + "..."
 
 
-def _find_topic(topic: str, topics: dict[str, Any], path: Path) -> str:
+def _find_topic(
+    topic: str,
+    topics: dict[str, Any],
+    path: Path,
+    types: tuple[str, ...] = CAMERA_TYPES,
+    what: str = "camera poses",
+) -> str:
     name = topic if topic in topics else "/" + topic.lstrip("/")
     if name not in topics:
         hint = difflib.get_close_matches(topic, list(topics), n=1)
@@ -451,10 +560,10 @@ def _find_topic(topic: str, topics: dict[str, Any], path: Path) -> str:
             + (f"; did you mean {hint[0]!r}?" if hint else "")
         )
     msgtype = topics[name].msgtype
-    if msgtype not in CAMERA_TYPES:
+    if msgtype not in types:
         raise InputError(
-            f"topic {name!r} has type {msgtype}, which does not carry camera poses; "
-            f"expected {' or '.join(CAMERA_TYPES)}"
+            f"topic {name!r} has type {msgtype}, which does not carry {what}; "
+            f"expected {' or '.join(types)}"
         )
     return name
 
