@@ -224,7 +224,7 @@ HOLD_NS = 400_000_000
 def joint_state(msgs: Messages, ns: int, names, positions) -> object:
     cls = msgs.ts.types[JOINTS]  # type: ignore[attr-defined]
     empty = np.zeros(0)
-    return cls(msgs.header(ns, ""), list(names), np.asarray(positions, float), empty, empty)
+    return cls(msgs.header(ns, ""), list(names), np.array(positions, float), empty, empty)
 
 
 def two_joint_chain() -> Chain:

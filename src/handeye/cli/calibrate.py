@@ -13,6 +13,7 @@ from handeye.cli.common import (
     Inputs,
     StageLines,
     add_input_arguments,
+    add_joint_arguments,
     add_quiet_argument,
     calibrate_for_cli,
     calibrate_poses_for_cli,
@@ -20,6 +21,8 @@ from handeye.cli.common import (
     check_outputs,
     deliver,
     frames_from,
+    joint_options,
+    kinematics_from_args,
     noise_from,
     nonnegative_int,
     parse_exports,
@@ -56,6 +59,12 @@ examples:
                     -o result.json --report report.html    # image k pairs with robot pose k
   handeye calibrate --robot r.csv --camera left.csv --camera right.csv \\
                     --camera-names left,right -o rig.json  # several cameras, jointly
+  handeye calibrate --robot robot.csv --camera camera.csv --joints joints.csv --arm ur5e
+                    # the robot's link errors estimated with X and Y (--robot-model auto)
+  handeye calibrate --camera camera.csv --joints joints.csv --urdf arm.urdf --tip tool0
+                    # joints only: the robot poses are the URDF's forward kinematics
+  handeye calibrate --bag session.bag --robot-frames base_link:tool0 --camera-topic /pose \\
+                    --joints-topic /joint_states --urdf arm.urdf --tip tool0
 
 exit codes: 0 success, 1 calibration failed (degenerate motion, or a failed fit: residuals
 beyond any plausible noise, unless --force), 2 bad usage or bad input, 3 internal error
@@ -73,6 +82,7 @@ def add_parser(commands: Any) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_input_arguments(p, cameras=True)
+    add_joint_arguments(p)
     add_image_arguments(p)
     add_calibration_arguments(p, solvers.names())
     add_stream_arguments(p)
@@ -224,6 +234,9 @@ def run(args: argparse.Namespace) -> int:
     from handeye.cli.cameras import camera_count, run_cameras
 
     cameras = camera_count(args)  # one camera: the plain options of the path below
+    joints = joint_options(args)
+    if joints:
+        _refuse_joints_with(args, cameras)
     exports = parse_exports(args.export)
     check_output_name(args.output)
     outputs = [("-o", args.output), ("--report", args.report)]
@@ -234,18 +247,29 @@ def run(args: argparse.Namespace) -> int:
         return run_cameras(args, exports, noise_from(args.noise), cameras)
     if args.camera_names:
         raise InputError("--camera-names needs several cameras (--camera or --images repeated)")
-    check_outputs(outputs, [args.robot, args.camera, args.bag, args.images, args.intrinsics])
+    check_outputs(
+        outputs,
+        [args.robot, args.camera, args.bag, args.images, args.intrinsics, args.joints, args.urdf],
+    )
     noise = noise_from(args.noise)
     frames = frames_from(args.frames, args.setup)
     if args.time_offset is not None:
         return run_streams(args, exports, noise, frames)
     if args.images or args.board:
         return run_images(args, exports, noise, frames)
-    inputs = read_inputs(args)
+    kinematics = kinematics_from_args(args) if joints else None
+    inputs = read_inputs(args, kinematics)
     Poses.checked(inputs.T_base_gripper, inputs.T_cam_target, args.setup)  # before the doctor
     G, T, notes = _quaternion_order_fixed(args, inputs)
+    extra: dict[str, Any] = {}
+    if inputs.joints is not None:
+        extra = {
+            "joints": inputs.joints,
+            "kinematics": kinematics,
+            "robot_model": args.robot_model or "auto",
+        }
     calibration = calibrate_poses_for_cli(
-        args, G, T, frames=frames, noise=noise, scale=args.scale or "fixed"
+        args, G, T, frames=frames, noise=noise, scale=args.scale or "fixed", **extra
     )
     if calibration is None:
         return 1
@@ -254,6 +278,17 @@ def run(args: argparse.Namespace) -> int:
     result["inputs"] = inputs.description
     result.update(covariance_dict(calibration))  # the 12x12 that handeye compare reads
     return deliver(args, result, calibration, exports)
+
+
+def _refuse_joints_with(args: argparse.Namespace, cameras: int) -> None:
+    """Joint readings go with one camera's poses from files or a bag, for now."""
+    option = "--joints" if args.joints else "--joints-topic"
+    if args.images or args.board:
+        raise InputError(f"{option}: not yet with images (--images); give camera poses (--camera)")
+    if cameras > 1:
+        raise InputError(f"{option}: not yet with several cameras; give one --camera")
+    if args.time_offset is not None:
+        raise InputError(f"{option}: not yet with --time-offset (two streams)")
 
 
 def _quaternion_order_fixed(

@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from handeye.errors import InputError
 from handeye.frames import check_frame_name
 from handeye.io.formats import FORMATS
+from handeye.io.joints import JOINT_UNITS
 from handeye.result import Frames
 
 __all__ = [
@@ -26,10 +27,13 @@ __all__ = [
     "Inputs",
     "StageLines",
     "add_input_arguments",
+    "add_joint_arguments",
     "add_quiet_argument",
     "check_output_name",
     "check_outputs",
     "frames_from",
+    "joint_options",
+    "kinematics_from_args",
     "noise_from",
     "noise_levels",
     "nonnegative_int",
@@ -57,6 +61,7 @@ class Inputs:
     notes: list[str] = field(default_factory=list)
     robot_reordered: Array | None = None
     camera_reordered: Array | None = None
+    joints: Array | None = None
 
 
 def add_input_arguments(parser: argparse.ArgumentParser, *, cameras: bool = False) -> None:
@@ -134,26 +139,145 @@ def add_input_arguments(parser: argparse.ArgumentParser, *, cameras: bool = Fals
     )
 
 
-def read_inputs(args: argparse.Namespace) -> Inputs:
-    """The paired poses the arguments name (exactly one of files or a bag)."""
+#: The arms of handeye.sim.arms (listed here so that the parser does not import numpy).
+ARM_NAMES = ("ur5e", "panda", "iiwa14")
+ROBOT_MODELS = ("auto", "poses", "links")
+
+
+def add_joint_arguments(parser: argparse.ArgumentParser) -> None:
+    """The joint readings (``--joints FILE`` or ``--joints-topic TOPIC``) and the kinematics
+    (``--urdf FILE --tip LINK [--base LINK]`` or ``--arm NAME``) of a robot-side error model."""
+    group = parser.add_argument_group(
+        "joint readings and kinematics (the robot's own error: its links estimated with X and Y; "
+        "without --robot, the robot poses are the forward kinematics of the readings)"
+    )
+    group.add_argument(
+        "--joints",
+        metavar="FILE",
+        help="joint readings, one row per robot pose (csv: optional stamp, then a column per "
+        "joint, found by the chain's joint names; or json/yaml); paired with --robot by stamp "
+        "or by order",
+    )
+    group.add_argument(
+        "--joints-topic",
+        metavar="TOPIC",
+        help="with --bag: a sensor_msgs/JointState topic (e.g. /joint_states), matched to the "
+        "robot poses by nearest stamp, the joints by name",
+    )
+    group.add_argument("--urdf", metavar="FILE", help="the arm's URDF (the 'urdf' extra)")
+    group.add_argument("--tip", metavar="LINK", help="with --urdf: the link of the robot poses")
+    group.add_argument("--base", metavar="LINK", help="with --urdf: the base link (the root)")
+    group.add_argument(
+        "--arm", choices=ARM_NAMES, help="a published DH table instead of a URDF (handeye.sim.arms)"
+    )
+    group.add_argument(
+        "--joint-units", choices=tuple(JOINT_UNITS), help="units of --joints (default rad)"
+    )
+    group.add_argument(
+        "--robot-model",
+        choices=ROBOT_MODELS,
+        help="the robot's error: poses (its poses' noise only), links (small errors of the inner "
+        "links, estimated), or auto (default: the one that predicts left-out poses best)",
+    )
+
+
+def joint_options(args: argparse.Namespace) -> bool:
+    """Whether joint readings are given, after the usage checks of the joint options.
+
+    Raises
+    ------
+    InputError
+        For joints without a kinematics or a kinematics without joints, ``--urdf`` without
+        ``--tip``, ``--tip``/``--base`` without ``--urdf``, both ``--urdf`` and ``--arm``,
+        ``--joints-topic`` without ``--bag``, ``--joints`` with ``--bag``, and the joint options
+        without joints.
+    """
+    joints, topic = getattr(args, "joints", None), getattr(args, "joints_topic", None)
+    urdf, arm = getattr(args, "urdf", None), getattr(args, "arm", None)
+    if urdf and arm:
+        raise InputError("give --urdf FILE --tip LINK or --arm NAME, not both")
+    if urdf and not args.tip:
+        raise InputError(f"--urdf {urdf} needs --tip LINK: the link whose poses the robot reports")
+    if not urdf and (args.tip or args.base):
+        raise InputError("--tip and --base name links of a URDF: give --urdf FILE")
+    if joints and topic:
+        raise InputError("give --joints FILE or --joints-topic TOPIC, not both")
+    if topic and not args.bag:
+        raise InputError(f"--joints-topic {topic} reads joint states from a bag: give --bag FILE")
+    if joints and args.bag:
+        raise InputError("with --bag, read the joints from the bag: --joints-topic TOPIC")
+    if (joints or topic) and not (urdf or arm):
+        option = f"--joints {joints}" if joints else f"--joints-topic {topic}"
+        raise InputError(
+            f"{option} needs the robot's kinematics: --urdf FILE --tip LINK or --arm NAME"
+        )
+    if (urdf or arm) and not (joints or topic):
+        raise InputError(
+            f"{'--urdf' if urdf else '--arm'} gives the kinematics of joint readings: give "
+            "--joints FILE (or --joints-topic TOPIC with --bag)"
+        )
+    for option, value in (("--joint-units", args.joint_units), ("--robot-model", args.robot_model)):
+        if value is not None and not (joints or topic):
+            raise InputError(f"{option} applies to joint readings: give --joints FILE")
+    return bool(joints or topic)
+
+
+def kinematics_from_args(args: argparse.Namespace) -> Any:
+    """The robot's kinematic chain (:class:`handeye.estimation.kinematics.Chain`) of ``--urdf
+    FILE --tip LINK [--base LINK]`` or ``--arm NAME``, or None without either."""
+    from handeye.estimation.kinematics import Chain
+
+    if getattr(args, "urdf", None):
+        from handeye.sim.urdf import load_urdf
+
+        u = load_urdf(args.urdf, args.tip, args.base)
+        return Chain.from_urdf(u.origins, u.axes, u.flange, joint_names=u.joint_names, name=u.name)
+    if getattr(args, "arm", None):
+        from handeye.sim.arms import get_arm
+
+        a = get_arm(args.arm)
+        return Chain.from_dh(a.convention, a.a, a.d, a.alpha, a.offset, a.flange, name=a.name)
+    return None
+
+
+def read_inputs(args: argparse.Namespace, kinematics: Any = None) -> Inputs:
+    """The paired poses the arguments name (exactly one of files or a bag); with a
+    ``kinematics`` (a Chain), also the joint readings of the robot poses (``--joints`` or
+    ``--joints-topic``), which give the robot poses when ``--robot`` is not given."""
     if args.bag:
         if args.robot or args.camera:
             raise InputError("give either --bag or --robot/--camera files, not both")
-        return _read_bag(args)
-    if not (args.robot and args.camera):
+        return _read_bag(args, kinematics)
+    joints = getattr(args, "joints", None) if kinematics is not None else None
+    if not ((args.robot or joints) and args.camera):
         raise InputError("give --robot FILE and --camera FILE (or --bag FILE with its frames)")
-    return _read_files(args)
+    return _read_files(args, kinematics)
 
 
-def _read_files(args: argparse.Namespace) -> Inputs:
+def _read_joint_file(args: argparse.Namespace, kinematics: Any) -> Any:
     from handeye import io
 
-    robot = io.read_poses(
-        args.robot,
-        args.robot_format,
-        units=args.robot_units or args.units,
-        quaternion_order=args.quaternion_order,
-    )
+    return io.read_joints(args.joints, kinematics.joint_names, args.joint_units or "rad")
+
+
+def _read_files(args: argparse.Namespace, kinematics: Any = None) -> Inputs:
+    from handeye import io
+
+    joints = _read_joint_file(args, kinematics) if kinematics is not None else None
+    joint_note = None
+    if args.robot:
+        robot = io.read_poses(
+            args.robot,
+            args.robot_format,
+            units=args.robot_units or args.units,
+            quaternion_order=args.quaternion_order,
+        )
+        if joints is not None:
+            joints, joint_note = io.joints_for_poses(joints, robot, tolerance=args.stamp_tolerance)
+    else:  # the robot logs joints only: its poses are their forward kinematics
+        assert joints is not None
+        robot = joints.as_poses(kinematics.forward(joints.values))
+        joint_note = f"robot poses: the forward kinematics of {joints.source} ({kinematics.name})"
     camera = io.read_poses(
         args.camera,
         args.camera_format,
@@ -169,22 +293,27 @@ def _read_files(args: argparse.Namespace) -> Inputs:
         other = "wxyz" if poses.quaternion_order == "xyzw" else "xyzw"
         return np.asarray(poses.with_quaternion_order(other).poses[index])
 
+    description: dict[str, Any] = {
+        "robot": robot.source if args.robot else None,
+        "camera": camera.source,
+        "pairs": len(matched),
+        "pairing": list(matched.report),
+    }
+    if joints is not None:
+        description.update(joints=joints.source, kinematics=kinematics.name)
+        description["pairing"].insert(0, joint_note)
     return Inputs(
         T_base_gripper=matched.T_base_gripper,
         T_cam_target=matched.T_cam_target,
-        description={
-            "robot": robot.source,
-            "camera": camera.source,
-            "pairs": len(matched),
-            "pairing": list(matched.report),
-        },
+        description=description,
         notes=notes,
         robot_reordered=reordered(robot, matched.robot_index),
         camera_reordered=reordered(camera, matched.camera_index),
+        joints=None if joints is None else np.array(joints.values[matched.robot_index]),
     )
 
 
-def _read_bag(args: argparse.Namespace) -> Inputs:
+def _read_bag(args: argparse.Namespace, kinematics: Any = None) -> Inputs:
     from handeye.io import bags
 
     if not args.robot_frames:
@@ -203,7 +332,7 @@ def _read_bag(args: argparse.Namespace) -> Inputs:
         camera_frames=camera_frames,
         camera_topic=args.camera_topic,
     )
-    return Inputs(
+    inputs = Inputs(
         T_base_gripper=read.T_base_gripper,
         T_cam_target=read.T_cam_target,
         description={
@@ -214,6 +343,51 @@ def _read_bag(args: argparse.Namespace) -> Inputs:
             "dropped": len(read.dropped),
         },
         notes=list(read.warnings),
+    )
+    topic = getattr(args, "joints_topic", None)
+    if kinematics is None or not topic:
+        return inputs
+    return _bag_joints(args, inputs, read.stamps, kinematics)
+
+
+def _bag_joints(args: argparse.Namespace, inputs: Inputs, stamps: Array, kinematics: Any) -> Inputs:
+    """The bag's poses with the joint states of ``--joints-topic`` nearest each (within
+    ``--stamp-tolerance``, default half the median spacing of the poses' stamps); poses with
+    none within it are left out, with a note."""
+    from handeye.io import bags, nearest_readings
+
+    read = bags.read_bag_joints(args.bag, args.joints_topic, kinematics.joint_names)
+    index, within, tolerance = nearest_readings(read, stamps, args.stamp_tolerance)
+    assert read.stamps is not None
+    if not within.any():
+        raise InputError(
+            f"no joint state of {read.source} is within {tolerance:.6g} s of a robot pose "
+            f"(robot poses {stamps.min():.3f} to {stamps.max():.3f} s, joint states "
+            f"{read.stamps.min():.3f} to {read.stamps.max():.3f} s)"
+        )
+    notes = [*inputs.notes, *read.warnings]
+    if not within.all():
+        notes.append(
+            f"left out {int(np.sum(~within))} of {len(stamps)} robot poses without a joint state "
+            f"of {read.source} within {tolerance:.6g} s"
+        )
+    largest = float(np.abs(read.stamps[index[within]] - stamps[within]).max())
+    description = {
+        **inputs.description,
+        "pairs": int(within.sum()),
+        "joints": read.source,
+        "kinematics": kinematics.name,
+        "pairing": [
+            f"joint states matched to {int(within.sum())} robot poses by nearest stamp "
+            f"(tolerance {tolerance:.6g} s, largest offset {largest:.3g} s)"
+        ],
+    }
+    return Inputs(
+        T_base_gripper=inputs.T_base_gripper[within],
+        T_cam_target=inputs.T_cam_target[within],
+        description=description,
+        notes=notes,
+        joints=np.array(read.values[index[within]]),
     )
 
 

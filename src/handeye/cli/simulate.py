@@ -7,13 +7,17 @@ import json
 from pathlib import Path
 from typing import Any
 
-from handeye.cli.common import noise_levels, nonnegative_int, positive_int, write_truth
+from handeye.cli.common import (
+    ARM_NAMES,
+    kinematics_from_args,
+    noise_levels,
+    nonnegative_int,
+    positive_int,
+    write_truth,
+)
 from handeye.cli.streams import add_stream_simulation_arguments, run_stream_simulation
 from handeye.errors import InputError
 from handeye.io.formats import DEFAULT_SUFFIX, FORMATS
-
-#: the arms of handeye.sim.arms (listed here so that the parser does not import numpy)
-ARM_NAMES = ("ur5e", "panda", "iiwa14")
 
 EXAMPLES = """\
 examples:
@@ -22,6 +26,7 @@ examples:
   handeye simulate -o sim/ --noise 0.02,0.2,0.1,1.0 --units mm --seed 7
   handeye simulate -o streams/ --stream --format tum --robot-rate 500 --time-offset -0.08
   handeye simulate -o sim/ --arm panda --poses 20     # a Franka Panda with real-arm errors
+                                                      # (and its joint readings: joints.csv)
   handeye simulate -o rig/ --cameras 2 --missing 0.1  # a stereo head: camera0.csv, camera1.csv
 """
 
@@ -55,7 +60,8 @@ def add_parser(commands: Any) -> None:
         "--arm",
         choices=ARM_NAMES,
         help="take the poses with a simulated real arm (handeye.sim.arms: its kinematics, joint "
-        "offsets 0.03 deg, links 0.5 mm, readings 0.01 deg); --noise then sets the camera only",
+        "offsets 0.03 deg, links 0.5 mm, readings 0.01 deg); --noise then sets the camera only; "
+        "also writes joints.csv, the joint readings (radians) of the robot poses",
     )
     p.add_argument("--units", choices=("m", "mm"), default="m", help="translation units to write")
     p.add_argument("--stamps", action="store_true", help="write stamps (always for tum)")
@@ -116,24 +122,28 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def pose_stamps(args: argparse.Namespace) -> Any:
+    """The stamps a simulation writes (one a second), or None when it writes none."""
+    import numpy as np
+
+    if not (args.stamps or args.format == "tum"):
+        return None
+    return np.arange(args.poses, dtype=np.float64) + 1700000000.0
+
+
 def write_pose_files(
     args: argparse.Namespace, robot_poses: Any, camera_poses: Any
 ) -> tuple[Path, Path]:
     """``robot.<ext>`` and ``camera.<ext>`` in the output folder (created)."""
-    import numpy as np
-
     from handeye import io
 
     folder = Path(args.output)
     folder.mkdir(parents=True, exist_ok=True)
     ext = DEFAULT_SUFFIX[args.format]
-    stamps = np.arange(args.poses, dtype=np.float64) + 1700000000.0
-    use_stamps = args.stamps or args.format == "tum"
+    stamps = pose_stamps(args)
     robot, camera = folder / f"robot{ext}", folder / f"camera{ext}"
     for path, poses in ((robot, robot_poses), (camera, camera_poses)):
-        io.write_poses(
-            path, poses, stamps=stamps if use_stamps else None, format=args.format, units=args.units
-        )
+        io.write_poses(path, poses, stamps=stamps, format=args.format, units=args.units)
     return robot, camera
 
 
@@ -154,12 +164,15 @@ def run_arm(args: argparse.Namespace, levels: list[float]) -> int:
         rng=args.seed,
     )
     robot, camera = write_pose_files(args, data.T_base_gripper, data.T_cam_target)
+    joints = Path(args.output) / "joints.csv"  # the readings behind the robot poses
+    chain = kinematics_from_args(args)
+    io.write_joints(joints, chain.joint_names, data.joint_readings, stamps=pose_stamps(args))
     truth = {**data.truth(), "units": args.units, "seed": args.seed}
     path = Path(args.output) / "truth.json"
     io.atomic_write(path, json.dumps(truth, indent=2) + "\n")
     print(
         f"handeye simulate: {args.poses} {args.setup} poses of a {args.arm} -> {robot}, "
-        f"{camera}, {path}"
+        f"{camera}, {joints}, {path}"
     )
     return 0
 
