@@ -139,7 +139,7 @@ def add_input_arguments(parser: argparse.ArgumentParser, *, cameras: bool = Fals
     )
 
 
-#: The arms of handeye.sim.arms (listed here so that the parser does not import numpy).
+#: The arms of handeye.sim.arms (listed here so that building the parser imports no simulation).
 ARM_NAMES = ("ur5e", "panda", "iiwa14")
 ROBOT_MODELS = ("auto", "poses", "links")
 
