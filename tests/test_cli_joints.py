@@ -80,7 +80,7 @@ def test_usage_errors_are_one_line(sim, capsys, extra, message):
     assert message in err
 
 
-def test_joints_are_refused_with_images_bags_several_cameras_and_streams(sim, capsys):
+def test_joints_are_refused_where_they_do_not_go_yet(sim, capsys):
     joints = ["--joints", str(sim / "joints.csv"), "--arm", "ur5e"]
     robot, camera = files(sim, "robot.csv", "camera.csv")
     board = ["--board", "chessboard:9x6:0.02"]
@@ -90,6 +90,8 @@ def test_joints_are_refused_with_images_bags_several_cameras_and_streams(sim, ca
         (["--robot", robot, "--camera", camera, "--camera", camera], "not yet with several"),
         (["--robot", robot, "--camera", camera, "--time-offset", "auto"], "not yet with --time"),
         (bag, "read the joints from the bag: --joints-topic TOPIC"),
+        (["--robot", robot, "--camera", camera, "--method", "tsai"], "needs --method auto"),
+        (["--robot", robot, "--camera", camera, "--scale", "auto"], "needs a fixed scale"),
     ]
     for argv, message in cases:
         assert main(["calibrate", *argv, *joints]) == 2
@@ -115,6 +117,19 @@ def test_a_joint_file_in_degrees_read_as_radians_says_so(sim, tmp_path, capsys):
     assert main([*argv, "--joints", str(tmp_path / "deg.csv")]) == 2
     err = capsys.readouterr().err
     assert f"{tmp_path / 'deg.csv'} line 2: column" in err and "--joint-units deg" in err
+
+
+def test_joints_that_do_not_give_the_robot_poses_name_both_lines(sim, tmp_path, capsys):
+    chain = ur5e_chain()
+    q = io.read_joints(sim / "joints.csv", chain.joint_names).values.copy()
+    q[6:, [1, 2]] = q[6:, [2, 1]]  # from the 7th reading on, two joints swapped
+    io.write_joints(tmp_path / "joints.csv", chain.joint_names, q)
+    argv = ["calibrate", "--robot", str(sim / "robot.csv"), "--camera", str(sim / "camera.csv")]
+    assert main([*argv, "--joints", str(tmp_path / "joints.csv"), "--arm", "ur5e"]) == 2
+    err = capsys.readouterr().err
+    where = f"{sim / 'robot.csv'} line 8 (joints: {tmp_path / 'joints.csv'} line 8)"
+    assert err.startswith(f"handeye: error: {where}: the forward kinematics of ur5e"), err
+    assert "(9 of 15 poses beyond 1 mm / 0.1 deg)" in err and err.count("\n") == 1
 
 
 # -- what reaches handeye.calibrate -----------------------------------------------------------
@@ -197,20 +212,38 @@ def assert_near_truth(result: dict, truth: dict, mm: float = 3.0, deg: float = 0
     assert np.degrees(rotation_distance(X, X_true)) < deg
 
 
-def test_simulate_then_calibrate_with_joints(sim, capsys):
-    truth = json.loads((sim / "truth.json").read_text())
+def joint_files(sim: Path) -> list[str]:
     base = ["--robot", *files(sim, "robot.csv"), "--camera", *files(sim, "camera.csv")]
-    base += ["--joints", str(sim / "joints.csv"), "--arm", "ur5e"]
-    result = calibrated(base, capsys)
+    return [*base, "--joints", str(sim / "joints.csv"), "--arm", "ur5e"]
+
+
+@pytest.fixture(scope="module")
+def from_files(sim) -> dict:
+    """``handeye calibrate --robot --camera --joints --arm ur5e --json`` on ``sim``."""
+    import contextlib
+    import io as text_io
+
+    out, err = text_io.StringIO(), text_io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(["calibrate", *joint_files(sim), "--json"])
+    assert code == 0, err.getvalue()
+    return json.loads(out.getvalue())
+
+
+def test_simulate_then_calibrate_with_joints(sim, from_files, capsys):
+    truth = json.loads((sim / "truth.json").read_text())
+    base = joint_files(sim)
+    result = from_files
     model = result["robot_model"]
-    assert model["chosen"] in ("poses", "links") and model["candidates"]
+    names = [c["name"] for c in model["candidates"]]
+    assert model["mode"] == "auto" and model["chosen"] in names and names[0] == "poses"
+    assert model["chain"] == "ur5e" and model["joints"] == list(ur5e_chain().joint_names)
     assert_near_truth(result, truth)
-    for forced in ("poses", "links"):
-        assert (
-            calibrated([*base, "--robot-model", forced], capsys)["robot_model"]["chosen"] == forced
-        )
-    joints_only = calibrated(base[2:], capsys)  # no --robot: the same poses, computed
-    np.testing.assert_allclose(joints_only["X"]["matrix"], result["X"]["matrix"], atol=1e-9)
+    poses = calibrated([*base, "--robot-model", "poses"], capsys)["robot_model"]
+    assert poses["mode"] == "poses" and poses["chosen"] == "poses"
+    links = calibrated([*base, "--robot-model", "links"], capsys)["robot_model"]
+    assert links["mode"] == "links" and links["chosen"].startswith("links")
+    assert len(links["link_errors"]) == 5  # the inner links of a 6-joint arm
 
 
 yourdfpy = pytest.importorskip("yourdfpy", reason="the optional extra 'urdf' is a test dependency")
@@ -239,9 +272,14 @@ def test_joints_through_a_urdf(tmp_path, capsys):
     names = list(reversed(chain.joint_names))  # by name, in any column order
     io.write_joints(tmp_path / "joints.csv", names, q[:, ::-1])
     argv = ["--camera", str(tmp_path / "camera.csv"), "--joints", str(tmp_path / "joints.csv")]
-    result = calibrated([*argv, "--urdf", str(urdf), "--tip", "tool0"], capsys)
+    argv += ["--urdf", str(urdf), "--tip", "tool0", "-o", str(tmp_path / "result.json")]
+    assert main(["calibrate", *argv]) == 0
+    out = capsys.readouterr().out
+    result = json.loads((tmp_path / "result.json").read_text())
     assert result["inputs"]["kinematics"] == chain.name
     assert_near_truth(result, {"X": d.X})
+    chosen = result["robot_model"]["chosen"]
+    assert f"  robot model (auto): {chosen}: {result['robot_model']['reason']}" in out
 
 
 rosbags = pytest.importorskip("rosbags", reason="rosbags is a test dependency")
@@ -295,14 +333,9 @@ def test_the_joint_states_of_the_bag_poses_reach_calibrate(sim, tmp_path, captur
     assert "by nearest stamp" in pairing and "largest offset 0.000235 s" in pairing
 
 
-def test_joints_from_a_bag(sim, tmp_path, capsys):
+def test_joints_from_a_bag(sim, from_files, tmp_path, capsys):
     """The same calibration from the bag as from the files."""
     _, argv = station_bag(sim, tmp_path)
     from_bag = calibrated(argv, capsys)
-    from_files = calibrated(
-        ["--robot", *files(sim, "robot.csv"), "--camera", *files(sim, "camera.csv"),
-         "--joints", str(sim / "joints.csv"), "--arm", "ur5e"],
-        capsys,
-    )  # fmt: skip
     np.testing.assert_allclose(from_bag["X"]["matrix"], from_files["X"]["matrix"], atol=1e-6)
     assert from_bag["robot_model"]["chosen"] == from_files["robot_model"]["chosen"]

@@ -277,7 +277,14 @@ def run(args: argparse.Namespace) -> int:
     result = calibration.to_dict()
     result["inputs"] = inputs.description
     result.update(covariance_dict(calibration))  # the 12x12 that handeye compare reads
-    return deliver(args, result, calibration, exports)
+    return deliver(args, result, calibration, exports, more=_robot_model_line)
+
+
+def _robot_model_line(calibration: Any) -> None:
+    """The robot model chosen from the joint readings, after the summary (with ``--joints``)."""
+    model = getattr(calibration, "robot_model", None)
+    if model is not None:
+        print(f"  robot model ({model.mode}): {model.chosen}: {model.reason}")
 
 
 def _refuse_joints_with(args: argparse.Namespace, cameras: int) -> None:
@@ -289,6 +296,15 @@ def _refuse_joints_with(args: argparse.Namespace, cameras: int) -> None:
         raise InputError(f"{option}: not yet with several cameras; give one --camera")
     if args.time_offset is not None:
         raise InputError(f"{option}: not yet with --time-offset (two streams)")
+    if args.method != "auto":
+        raise InputError(
+            f"{option}: the robot's link model needs --method auto (a closed form takes the "
+            f"poses as reported); not --method {args.method}"
+        )
+    if args.scale not in (None, "fixed"):
+        raise InputError(
+            f"{option}: the robot's link model needs a fixed scale; not --scale {args.scale}"
+        )
 
 
 def _quaternion_order_fixed(

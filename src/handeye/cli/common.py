@@ -240,6 +240,36 @@ def kinematics_from_args(args: argparse.Namespace) -> Any:
     return None
 
 
+def check_joint_poses(
+    kinematics: Any, joints: Array, T_base_gripper: Array, where: Callable[[int], str]
+) -> None:
+    """The chain's forward kinematics of the readings must be the robot poses, to within the
+    core's tolerance (:data:`handeye.robot_model.CONSISTENCY_MM` and ``CONSISTENCY_DEG``): the
+    same check as ``handeye.calibrate``'s, its message naming the first pose beyond it by
+    ``where(i)`` (its file and line) instead of its index.
+
+    Raises
+    ------
+    InputError
+        Naming the pose, the distance and the likely causes.
+    """
+    from handeye.geometry import rotation_distance, translation_distance
+    from handeye.robot_model import CONSISTENCY_DEG, CONSISTENCY_MM
+
+    G = kinematics.forward(joints)
+    deg = np.degrees(rotation_distance(G[:, :3, :3], T_base_gripper[:, :3, :3]))
+    mm = 1e3 * translation_distance(G, T_base_gripper)
+    bad = np.flatnonzero((deg > CONSISTENCY_DEG) | (mm > CONSISTENCY_MM))
+    if len(bad):
+        i = int(bad[0])
+        raise InputError(
+            f"{where(i)}: the forward kinematics of {kinematics.name} at its joint readings is "
+            f"{mm[i]:.3g} mm / {deg[i]:.3g} deg from the robot pose ({len(bad)} of {len(G)} "
+            f"poses beyond {CONSISTENCY_MM:g} mm / {CONSISTENCY_DEG:g} deg): the wrong base or "
+            "tip link (--base, --tip), the joints in another order, or in degrees (--joint-units)?"
+        )
+
+
 def read_inputs(args: argparse.Namespace, kinematics: Any = None) -> Inputs:
     """The paired poses the arguments name (exactly one of files or a bag); with a
     ``kinematics`` (a Chain), also the joint readings of the robot poses (``--joints`` or
@@ -274,6 +304,12 @@ def _read_files(args: argparse.Namespace, kinematics: Any = None) -> Inputs:
         )
         if joints is not None:
             joints, joint_note = io.joints_for_poses(joints, robot, tolerance=args.stamp_tolerance)
+            check_joint_poses(
+                kinematics,
+                joints.values,
+                robot.poses,
+                lambda i: f"{robot.location(i)} (joints: {joints.location(i)})",
+            )
     else:  # the robot logs joints only: its poses are their forward kinematics
         assert joints is not None
         robot = joints.as_poses(kinematics.forward(joints.values))
@@ -372,6 +408,13 @@ def _bag_joints(args: argparse.Namespace, inputs: Inputs, stamps: Array, kinemat
             f"of {read.source} within {tolerance:.6g} s"
         )
     largest = float(np.abs(read.stamps[index[within]] - stamps[within]).max())
+    kept = np.flatnonzero(within)
+    check_joint_poses(
+        kinematics,
+        read.values[index[kept]],
+        inputs.T_base_gripper[kept],
+        lambda i: f"{args.bag}: the robot pose at {stamps[kept[i]]:.6f} s (tf {args.robot_frames})",
+    )
     description = {
         **inputs.description,
         "pairs": int(within.sum()),
