@@ -289,10 +289,10 @@ from test_io_joints import JOINTS, joint_state  # noqa: E402
 HOLD_NS = 400_000_000
 
 
-def station_bag(sim: Path, tmp_path: Path) -> tuple[Path, list[str]]:
+def station_bag(sim: Path, tmp_path: Path, without: tuple[int, ...] = ()) -> tuple[Path, list[str]]:
     """tf base_link -> tool0 and /joint_states (their names in reverse order) at 50 Hz while the
-    arm holds each station of ``sim``, the camera's pose in each hold; the bag and the options
-    that read it."""
+    arm holds each station of ``sim`` (none at the stations ``without``), the camera's pose in
+    each hold; the bag and the options that read it."""
     chain = ur5e_chain()
     q = io.read_joints(sim / "joints.csv", chain.joint_names).values
     G, C = io.read_poses(sim / "robot.csv").poses, io.read_poses(sim / "camera.csv").poses
@@ -302,8 +302,9 @@ def station_bag(sim: Path, tmp_path: Path) -> tuple[Path, list[str]]:
         start = T0_NS + i * 2 * HOLD_NS
         for ns in range(start, start + HOLD_NS + 1, 20_000_000):
             records.append(("/tf", TF, ns, msgs.tf(msgs.transform(ns, "base_link", "tool0", G[i]))))
-            state = joint_state(msgs, ns + 1_000_000, chain.joint_names[::-1], q[i, ::-1])
-            records.append(("/joint_states", JOINTS, ns + 1_000_000, state))
+            if i not in without:
+                state = joint_state(msgs, ns + 1_000_000, chain.joint_names[::-1], q[i, ::-1])
+                records.append(("/joint_states", JOINTS, ns + 1_000_000, state))
         ns = start + HOLD_NS // 2 + 1_234_567
         records.append(("/camera/pose", POSE, ns, msgs.pose(ns, "camera", C[i])))
     bag = write_bag(tmp_path / "session", "mcap", records)
@@ -331,6 +332,21 @@ def test_the_joint_states_of_the_bag_poses_reach_calibrate(sim, tmp_path, captur
     assert inputs["joints"] == f"{bag} /joint_states" and inputs["pairs"] == 15
     pairing = inputs["pairing"][0]  # the camera 0.234567 ms after the nearest joint state
     assert "by nearest stamp" in pairing and "largest offset 0.000235 s" in pairing
+
+
+def test_bag_poses_without_joint_states_are_left_out(sim, tmp_path, captured, capsys):
+    _, argv = station_bag(sim, tmp_path, without=(0, 7))
+    assert main(["calibrate", *argv, "--json", "--stamp-tolerance", "0.05"]) == 0
+    (call,) = captured
+    chain = ur5e_chain()
+    kept = np.setdiff1d(np.arange(15), [0, 7])
+    q = io.read_joints(sim / "joints.csv", chain.joint_names).values
+    np.testing.assert_array_equal(call["joints"], q[kept])
+    result = json.loads(capsys.readouterr().out)
+    assert result["inputs"]["pairs"] == 13
+    assert any(
+        "left out 2 of 15 robot poses without a joint state" in w for w in result["warnings"]
+    )
 
 
 def test_joints_from_a_bag(sim, from_files, tmp_path, capsys):
