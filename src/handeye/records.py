@@ -407,6 +407,17 @@ class RobotModel:
     candidates: tuple[Mapping[str, Any], ...]
     link_errors: tuple[Mapping[str, Any], ...] = ()
 
+    def summary(self) -> str:
+        """One line: the model chosen (with the prior's size for the link model) and why."""
+        prior = next((c["prior"] for c in self.candidates if c["name"] == self.chosen), None)
+        size = (
+            f" (link errors of about {prior['rotation_deg']:.2g} deg / "
+            f"{prior['translation_mm']:.2g} mm)"
+            if prior
+            else ""
+        )
+        return f"{self.chosen}{size}: {self.reason}"
+
     def to_dict(self) -> dict[str, Any]:
         return cast(
             dict[str, Any],

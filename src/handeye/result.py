@@ -283,6 +283,8 @@ class Calibration:
         if self.scale is not None and self.scale.source == "estimated":
             std = f" \u00b1 {self.scale.std:.5f}" if self.scale.std is not None else ""
             lines.append(f"  camera translation scale: {self.scale.value:.5f}{std} m per unit")
+        if self.robot_model is not None:
+            lines.append(f"  robot model ({self.robot_model.mode}): {self.robot_model.summary()}")
         if self.uncertainty is not None and self.uncertainty.note:
             lines.append(f"  uncertainty: {self.uncertainty.note}")
         lines.append(

@@ -277,14 +277,7 @@ def run(args: argparse.Namespace) -> int:
     result = calibration.to_dict()
     result["inputs"] = inputs.description
     result.update(covariance_dict(calibration))  # the 12x12 that handeye compare reads
-    return deliver(args, result, calibration, exports, more=_robot_model_line)
-
-
-def _robot_model_line(calibration: Any) -> None:
-    """The robot model chosen from the joint readings, after the summary (with ``--joints``)."""
-    model = getattr(calibration, "robot_model", None)
-    if model is not None:
-        print(f"  robot model ({model.mode}): {model.chosen}: {model.reason}")
+    return deliver(args, result, calibration, exports)
 
 
 def _refuse_joints_with(args: argparse.Namespace, cameras: int) -> None:
