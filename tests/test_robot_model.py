@@ -234,3 +234,16 @@ def test_chain_rejects_malformed_tables() -> None:
         Chain(np.stack([np.eye(4)] * 3), np.zeros((2, 3)))
     with pytest.raises(handeye.InputError, match="unknown DH convention"):
         Chain.from_dh("craig", [0, 0], [0, 0], [0, 0])
+
+
+def test_report_shows_the_robot_model() -> None:
+    from handeye.report import render_report
+
+    d = rig("ur5e", 15, "eye-in-hand", 8)
+    cal = handeye.calibrate(
+        d["G"], d["C"], joints=d["q"], kinematics=d["chain"], robot_model="links"
+    )
+    html = render_report(cal)
+    assert "link errors are estimated with X and Y" in html
+    assert "Largest link error: between joint_" in html
+    assert "robot model (links): links (link errors of about" in str(cal)

@@ -482,6 +482,40 @@ def _scale(cal: Calibration) -> list[Item]:
     ]
 
 
+def _robot_model(cal: Calibration) -> list[Item]:
+    """The robot's error model chosen from the joint readings: the candidates' held-out
+    figures, the choice, and the largest link errors of the link model."""
+    rm = cal.robot_model
+    if rm is None:
+        return []
+    rows = "".join(
+        f"<tr><td>{esc(c['name'])}</td><td>{number(c['held_out_sum'], 1)}</td>"
+        f"<td>{number(c['difference'], 1)} \u00b1 {number(c['standard_error'], 1)}</td>"
+        f"<td>{number(c['camera_noise']['rotation_deg'], 3)} / "
+        f"{number(c['camera_noise']['translation_mm'], 3)}</td></tr>"
+        for c in rm.candidates
+    )
+    detail = (
+        f"<p>{esc(rm.summary())}</p><table><tr><th>candidate</th><th>held-out sum of squares "
+        f"over {rm.n} poses</th><th>difference to the poses as reported</th><th>camera noise "
+        f"fitted (deg / mm)</th></tr>{rows}</table>"
+    )
+    if rm.link_errors:
+        worst = max(rm.link_errors, key=lambda e: float(np.linalg.norm(e["translation_mm"])))
+        detail += (
+            f"<p>Largest link error: between {esc(worst['after'])} and {esc(worst['before'])}, "
+            f"{numbers(worst['translation_mm'], 3)} mm, {numbers(worst['rotation_deg'], 3)} deg. "
+            "X is relative to the corrected chain; the part of the arm's error that is the same "
+            "at every pose in the flange frame stays in X.</p>"
+        )
+    title = (
+        "Robot model: the chain's link errors are estimated with X and Y"
+        if rm.chosen == "links"
+        else "Robot model: the poses as reported"
+    )
+    return [Item("info", title, detail, key="robot-model")]
+
+
 def _corner_adequacy(result: CalibrationResult) -> list[Item]:
     """From images: the corners through the chain against the model's prediction from their
     PnP fit, and the corner model chosen by held-out images."""
@@ -529,6 +563,7 @@ def diagnostic_items(result: CalibrationResult, band: Band | None) -> list[Item]
         *_adequacy(cal),
         *_corner_adequacy(result),
         *_scale(cal),
+        *_robot_model(cal),
         *(Item("info", title, detail, key="next-pose") for title, detail in planning_hint(result)),
         *_doctor(cal),
         *_outliers(cal),
