@@ -105,7 +105,7 @@ def test_partials_rebuild_the_flange_pose() -> None:
 def test_link_problem_jacobian_matches_finite_differences(setup: str) -> None:
     d = rig("panda", 8, setup, 2)
     gen = np.random.default_rng(3)
-    problem = LinkProblem(d["chain"], d["q"], d["C"], setup, (1e-3, 1e-3), (1e-3, 1e-3))
+    problem = LinkProblem(d["chain"], d["q"], d["C"], setup, (1e-3, 1e-3), (1e-3, 1e-3, 1e-3))
     E = small_transforms(gen, d["chain"].dof - 1, 0.5, 10.0)
     state = State((d["X"], d["Y"], *E))
     lin = problem.linearize(state, problem.evaluate(state))

@@ -411,8 +411,8 @@ class RobotModel:
         """One line: the model chosen (with the prior's size for the link model) and why."""
         prior = next((c["prior"] for c in self.candidates if c["name"] == self.chosen), None)
         size = (
-            f" (link errors of about {prior['rotation_deg']:.2g} deg / "
-            f"{prior['translation_mm']:.2g} mm)"
+            f" (link errors of about: joint offsets {prior['offset_deg']:.2g} deg, axis "
+            f"tilts {prior['tilt_deg']:.2g} deg, {prior['translation_mm']:.2g} mm)"
             if prior
             else ""
         )

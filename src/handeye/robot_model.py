@@ -132,8 +132,9 @@ def _record(chain: Chain, choice: RobotModelChoice, mode: str, chosen: str, why:
                 "prior": None
                 if fit.prior is None
                 else {
-                    "rotation_deg": float(np.degrees(fit.prior[0])),
-                    "translation_mm": 1e3 * fit.prior[1],
+                    "offset_deg": float(np.degrees(fit.prior[0])),
+                    "tilt_deg": float(np.degrees(fit.prior[1])),
+                    "translation_mm": 1e3 * fit.prior[2],
                 },
                 "held_out_sum": float(np.sum(fit.held_out)),
                 "difference": total,

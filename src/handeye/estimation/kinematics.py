@@ -20,8 +20,10 @@ a constant transform in the flange frame (``X`` absorbs them): only the inner ``
 the flange moves with the joints, and only they are estimated (a joint zero offset of joint
 ``i + 1`` is the rotation of ``E_i`` about ``a_{i+1}``). Directions of the ``E_i`` that the data
 cannot tell apart (an offset along a joint axis moved from one link to the next) are held by a
-Gaussian prior ``E_i ~ N(0, diag(s_rot^2 I, s_trans^2 I))`` (a calibrated industrial arm: a few
-hundredths of a degree, a few tenths of a millimetre), whose size is estimated from the data
+Gaussian prior: the rotation of ``E_i`` about the next joint's axis (its zero offset) with
+1-sigma ``s_off``, about the two axes across it (a tilt of the axis) ``s_tilt`` each, its
+translation ``s_trans`` per axis (a calibrated industrial arm: a few hundredths of a degree, a
+few tenths of a millimetre), whose three sizes are estimated from the data
 (:func:`estimate_prior`, empirical Bayes); :func:`choose_robot_model` chooses between this model
 and the poses as reported by held-out prediction.
 """
@@ -29,6 +31,7 @@ and the poses as reported by held-out prediction.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 import numpy.typing as npt
@@ -67,6 +70,7 @@ __all__ = [
     "Chain",
     "LinkFit",
     "LinkProblem",
+    "Prior",
     "RobotModelChoice",
     "choose_robot_model",
     "estimate_prior",
@@ -234,12 +238,14 @@ class Chain:
 # the fit: X, Y and the inner link errors from the joint readings and the camera
 
 
-#: Where the prior size of the link errors (rotation rad, translation m, per axis and link)
-#: starts (a calibrated industrial arm: 0.03 deg, 0.3 mm), and the range its estimate is held in.
-PRIOR_START: tuple[float, float] = (float(np.radians(0.03)), 3e-4)
-PRIOR_RANGE: tuple[tuple[float, float], tuple[float, float]] = (
-    (float(np.radians(1e-3)), 1e-6),
-    (float(np.radians(1.0)), 1e-2),
+#: Where the prior's sizes of the link errors start (joint offset rad, tilt rad per axis,
+#: translation m per axis: a calibrated industrial arm, 0.03 deg, 0.01 deg, 0.3 mm), and the
+#: range their estimates are held in.
+Prior = tuple[float, float, float]
+PRIOR_START: Prior = (float(np.radians(0.03)), float(np.radians(0.01)), 3e-4)
+PRIOR_RANGE: tuple[Prior, Prior] = (
+    (float(np.radians(1e-3)), float(np.radians(1e-3)), 1e-6),
+    (float(np.radians(1.0)), float(np.radians(1.0)), 1e-2),
 )
 #: The outer loop of the prior's estimate: at most so many rounds, until it moves by less than
 #: the tolerance (relative).
@@ -259,7 +265,7 @@ class LinkFit:
     Y: Array
     errors: Array | None
     levels: tuple[float, float]
-    prior: tuple[float, float] | None
+    prior: Prior | None
     G: Array
     covariance: Array
     information: Array
@@ -268,6 +274,14 @@ class LinkFit:
     iterations: int
     converged: bool
     cost: float
+
+
+def _basis(axis: Array) -> Array:
+    """(3, 3) an orthonormal basis whose first row is the unit ``axis``."""
+    helper = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    b1 = np.cross(axis, helper)
+    b1 /= np.linalg.norm(b1)
+    return np.stack([axis, b1, np.cross(axis, b1)])
 
 
 def _adjoint(T: Array) -> Array:
@@ -288,7 +302,8 @@ class LinkProblem:
     fitted chain's flange pose ``G_i = T(q_i; E)`` (the convention of
     :func:`~handeye.estimation.likelihood.chain_residual_model`), whitened by the camera's noise
     levels (rotation, translation; estimated in the loop: the joint readings' noise, carried
-    through the chain, is in them); per link, the prior row ``(log R_E / s_rot, t_E / s_trans)``.
+    through the chain, is in them); per link, the prior row ``(B log R_E / (s_off, s_tilt,
+    s_tilt), t_E / s_trans)``, ``B`` (3, 3) the basis whose first row is the next joint's axis.
 
     Jacobian of a camera row in ``E_i``: the step ``(a, b)`` moves ``E_i`` by the twist
     ``(a, b + t_E x a)`` in its parent frame, that is the flange by the body twist
@@ -304,12 +319,13 @@ class LinkProblem:
         T_cam_target: Array,
         setup: str,
         levels: tuple[float, float],
-        prior: tuple[float, float] | None,
+        prior: Prior | None,
     ) -> None:
         self.chain, self.q, self.Ct, self.setup = chain, joints, T_cam_target, setup
         self.levels = np.array(levels, dtype=np.float64)
         self.prior = prior
         self.k = 0 if prior is None else chain.dof - 1
+        self.bases = np.array([_basis(a) for a in chain._unit_axes[1:]])
         self.blocks: tuple[Block, ...] = tuple(SE3Block() for _ in range(2 + self.k))
         self.loss = RobustLoss()
 
@@ -328,6 +344,10 @@ class LinkProblem:
         fixed[3, g - 3 :] = an
         return fixed
 
+    def _prior_rot(self) -> Array:
+        assert self.prior is not None
+        return np.array([self.prior[0], self.prior[1], self.prior[1]])
+
     def link_errors(self, state: State) -> Array | None:
         return np.array(state.globals[2:]) if self.k else None
 
@@ -342,8 +362,8 @@ class LinkProblem:
         rows = eps / self._scale()
         if E is not None:
             assert self.prior is not None
-            phi = rotvec_from_matrix(E[:, :3, :3])
-            prior = np.concatenate([phi / self.prior[0], E[:, :3, 3] / self.prior[1]], axis=1)
+            phi = np.einsum("kij,kj->ki", self.bases, rotvec_from_matrix(E[:, :3, :3]))
+            prior = np.concatenate([phi / self._prior_rot(), E[:, :3, 3] / self.prior[2]], axis=1)
             rows = np.concatenate([rows, prior])
         return Evaluation(rows, extra=(G, after, np.concatenate([A_rot, A_trans], axis=2), J))
 
@@ -367,8 +387,9 @@ class LinkProblem:
             cols = slice(12 + 6 * j, 18 + 6 * j)
             Jg[:n, :, cols] = -(A @ to_robot @ body @ step) / w
             rot, trans = 12 + 6 * j, 15 + 6 * j
-            Jg[n + j, :3, rot:trans] = inverse_left_jacobian(phi[j : j + 1])[0] / self.prior[0]
-            Jg[n + j, 3:, trans : trans + 3] = np.eye(3) / self.prior[1]
+            Jinv = inverse_left_jacobian(phi[j : j + 1])[0]
+            Jg[n + j, :3, rot:trans] = (self.bases[j] @ Jinv) / self._prior_rot()[:, None]
+            Jg[n + j, 3:, trans : trans + 3] = np.eye(3) / self.prior[2]
         return Linearization(Jg)
 
     def update_noise(
@@ -393,23 +414,26 @@ class LinkProblem:
         return change
 
 
-def estimate_prior(problem: LinkProblem, solution: Solution) -> tuple[float, float]:
-    r"""The prior's size from the fit (empirical Bayes, the evidence's fixed point): for the
-    rotation and the translation rows of the links' priors, ``s^2 = |E|^2 / gamma`` with
-    ``gamma = 3k - sum h`` the number of link parameters the camera determines (``h`` the
-    priors' leverages: 1 where the prior alone holds a direction), held in :data:`PRIOR_RANGE`."""
-    assert problem.prior is not None
-    n, k = len(problem.q), problem.k
+def estimate_prior(problem: LinkProblem, solution: Solution) -> Prior:
+    r"""The prior's sizes from the fit (empirical Bayes, the evidence's fixed point): for each
+    group of the links' prior rows (the offsets, the tilts, the translations), ``s^2 = |e|^2 /
+    gamma`` with ``e`` the group's link errors and ``gamma = m - sum h`` the number of them the
+    camera determines (``m`` rows, ``h`` their leverages: 1 where the prior alone holds a
+    direction), held in :data:`PRIOR_RANGE`."""
+    n = len(problem.q)
     ev = solution.evaluation
     lin = problem.linearize(solution.state, ev)
     h, _ = hat_diagonal(lin, solution.weights, normal_equations(lin, ev, solution.weights, 0.0))
-    rows = ev.rows[n:] * np.repeat(np.asarray(problem.prior), 3)
+    scale = np.r_[problem._prior_rot(), np.repeat(problem.prior[2] if problem.prior else 1, 3)]
+    rows, lev = ev.rows[n:] * scale, h[n:]
     size = [
-        np.sqrt(np.sum(rows[:, c] ** 2) / max(3 * k - float(np.sum(h[n:, c])), 0.5))
-        for c in (slice(0, 3), slice(3, 6))
+        np.sqrt(np.sum(rows[:, c] ** 2) / max(rows[:, c].size - float(np.sum(lev[:, c])), 0.5))
+        for c in (slice(0, 1), slice(1, 3), slice(3, 6))
     ]
-    (r0, t0), (r1, t1) = PRIOR_RANGE
-    return float(np.clip(size[0], r0, r1)), float(np.clip(size[1], t0, t1))
+    low, high = PRIOR_RANGE
+    return cast(
+        Prior, tuple(float(np.clip(v, lo, hi)) for v, lo, hi in zip(size, low, high, strict=True))
+    )
 
 
 def fit_links(
@@ -420,7 +444,7 @@ def fit_links(
     X0: Array,
     Y0: Array,
     levels: tuple[float, float],
-    prior: tuple[float, float] | str | None,
+    prior: Prior | str | None,
     metric: tuple[float, float],
     *,
     max_iterations: int = 50,
