@@ -91,6 +91,14 @@ def test_the_forward_model_is_yourdfpys(urdf):
     np.testing.assert_allclose(sub.forward(q), expected, atol=1e-9)
 
 
+def test_the_chain_is_the_urdf_arm(urdf):
+    arm = load_urdf(urdf, "tool0")
+    chain = arm.chain()
+    assert chain.joint_names == arm.joint_names and chain.dof == 6
+    q = np.random.default_rng(2).uniform(-3.0, 3.0, (10, 6))
+    np.testing.assert_allclose(chain.forward(q), arm.forward(q), rtol=0, atol=1e-12)
+
+
 def test_the_jacobian_is_the_derivative_of_the_forward_model(urdf):
     from handeye.geometry import rotvec_from_matrix
 

@@ -10,9 +10,17 @@ import pytest
 
 from conftest import REPO
 from handeye.errors import InputError
-from handeye.geometry import transform_inverse
+from handeye.geometry import rotvec_from_matrix, transform_inverse
 from handeye.sim import ARMS, ArmErrors, simulate_arm
-from handeye.sim.arms import draw_kinematic_error, inverse, sag, views
+from handeye.sim.arms import (
+    END_PARAMETERS,
+    Arm,
+    KinematicError,
+    draw_kinematic_error,
+    inverse,
+    sag,
+    views,
+)
 from test_benchmarks import run_benchmark
 
 #: Flange poses (rows 0-2 of T_base_gripper) computed with roboticstoolbox-python 1.5.0, not by
@@ -116,6 +124,109 @@ def test_pose_sets_close_the_chain_and_respect_the_limits(name: str, setup: str)
     # the camera looks at the target: its centre is in front, near the line of sight
     ahead = C[:, :3, 3] / distance[:, None]
     assert np.all(ahead[:, 2] > np.cos(np.radians(15)))
+
+
+@pytest.mark.parametrize("name", list(ARMS))
+def test_the_chain_is_the_arm(name: str) -> None:
+    arm = ARMS[name]
+    chain = arm.chain()
+    assert chain.joint_names == tuple(f"joint_{i + 1}" for i in range(arm.dof))
+    q = np.random.default_rng(10).uniform(arm.q_min, arm.q_max, (20, arm.dof))
+    np.testing.assert_allclose(chain.forward(q), arm.forward(q), rtol=0, atol=1e-12)
+    true = draw_kinematic_error(arm, ArmErrors.realistic(), 3).apply(arm)
+    np.testing.assert_allclose(true.chain().forward(q), true.forward(q), rtol=0, atol=1e-12)
+
+
+_FIELD = {"offset": "offset_rad", "a": "a_m", "d": "d_m", "alpha": "alpha_rad"}
+
+
+def _only(arm: Arm, row: int, parameter: str, size: float) -> KinematicError:
+    """A kinematic error of ``size`` in one parameter of one row, none elsewhere."""
+    values = {k: np.zeros(arm.dof) for k in ("offset_rad", "a_m", "d_m", "alpha_rad")}
+    values[_FIELD[parameter]][row] = size
+    return KinematicError(**values)
+
+
+def _end_only(arm: Arm, gen: np.random.Generator, size: float) -> KinematicError:
+    """Errors of ``size`` (1-sigma) in the end parameters of rows 1 and n, none elsewhere."""
+    values = {k: np.zeros(arm.dof) for k in ("offset_rad", "a_m", "d_m", "alpha_rad")}
+    for row, where in ((0, "first"), (arm.dof - 1, "last")):
+        for parameter in END_PARAMETERS[arm.convention][where]:
+            values[_FIELD[parameter]][row] = size * gen.standard_normal()
+    return KinematicError(**values)
+
+
+def _invariants(T: np.ndarray) -> np.ndarray:
+    """(m, 2) the rotation angle and the shift along the screw axis of the motions from the
+    first pose: equal for FK and L FK R whatever the constant L and R."""
+    M = transform_inverse(T[0]) @ T[1:]
+    w = rotvec_from_matrix(M[:, :3, :3])
+    angle = np.linalg.norm(w, axis=-1)
+    return np.c_[angle, np.einsum("ij,ij->i", w / angle[:, None], M[:, :3, 3])]
+
+
+@pytest.mark.parametrize("name", list(ARMS))
+def test_the_end_parts_are_exact_and_only_the_end_parameters_have_them(name: str) -> None:
+    arm = ARMS[name]
+    gen = np.random.default_rng(11)
+    q = gen.uniform(arm.q_min, arm.q_max, (25, arm.dof))
+    # realistic errors, larger: FK_true = L FK_inner R to 1e-12, and the inner arm still differs
+    kin = draw_kinematic_error(arm, ArmErrors(0.3, 5.0, 0.3, 0.0), gen)
+    L, R = kin.end_parts(arm)
+    true, inner = kin.apply(arm).forward(q), kin.inner(arm).forward(q)
+    np.testing.assert_allclose(true, L @ inner @ R, rtol=0, atol=1e-12)
+    assert np.max(np.abs(inner - arm.forward(q))) > 1e-4
+    assert np.max(np.abs(L - np.eye(4))) > 1e-4 and np.max(np.abs(R - np.eye(4))) > 1e-4
+    # one parameter of row 1 or row n at a time: the end ones are absorbed by constant L, R
+    # (the motions' screw invariants do not change); the others are not
+    ends = END_PARAMETERS[arm.convention]
+    for row, where in ((0, "first"), (arm.dof - 1, "last")):
+        for parameter in ("offset", "a", "d", "alpha"):
+            one = _only(arm, row, parameter, 0.01)
+            L, R = one.end_parts(arm)
+            moved = one.apply(arm).forward(q)
+            np.testing.assert_allclose(moved, L @ one.inner(arm).forward(q) @ R, atol=1e-12)
+            change = np.max(np.abs(_invariants(moved) - _invariants(arm.forward(q))))
+            if parameter in ends[where]:
+                assert change < 1e-12, (row, parameter, change)
+                np.testing.assert_allclose(one.inner(arm).forward(q), arm.forward(q), atol=1e-12)
+            else:
+                assert change > 1e-5, (row, parameter, change)
+
+
+@pytest.mark.parametrize("setup", ["eye-in-hand", "eye-to-hand"])
+@pytest.mark.parametrize("name", list(ARMS))
+def test_the_effective_truth_closes_the_nominal_chain(name: str, setup: str) -> None:
+    arm = ARMS[name]
+    d = simulate_arm(arm, 8, setup=setup, rng=12)
+    C, Xe, Ye = d.true_T_cam_target, d.effective_X, d.effective_Y
+    np.testing.assert_allclose(Xe, d.flange_part @ d.X)
+    np.testing.assert_allclose(transform_inverse(d.base_part) @ d.Y, Ye)
+    G = d.kinematic_error.inner(arm).forward(d.joints)
+    if setup == "eye-in-hand":
+        np.testing.assert_allclose(G @ Xe @ C, np.broadcast_to(Ye, G.shape), atol=1e-12)
+    else:
+        np.testing.assert_allclose(G @ Xe, Ye @ C, atol=1e-12)
+    # with only end errors, the NOMINAL kinematics close with the effective truth, the physical
+    # truth does not
+    gen = np.random.default_rng(13)
+    kin = _end_only(arm, gen, 0.003)
+    L, R = kin.end_parts(arm)
+    G_true, G_nominal = kin.apply(arm).forward(d.joints), arm.forward(d.joints)
+    X, Y = d.X, d.Y
+    if setup == "eye-in-hand":
+        C = transform_inverse(X) @ transform_inverse(G_true) @ Y
+        np.testing.assert_allclose(
+            G_nominal @ (R @ X) @ C, np.broadcast_to(transform_inverse(L) @ Y, C.shape), atol=1e-12
+        )
+        assert np.max(np.abs(G_nominal @ X @ C - Y)) > 1e-4
+    else:
+        C = transform_inverse(Y) @ G_true @ X
+        np.testing.assert_allclose(G_nominal @ (R @ X), transform_inverse(L) @ Y @ C, atol=1e-12)
+        assert np.max(np.abs(G_nominal @ X - Y @ C)) > 1e-4
+    truth = d.truth()
+    np.testing.assert_allclose(truth["X_effective"], Xe)
+    np.testing.assert_allclose(truth["Y_effective"], Ye)
 
 
 def test_no_error_reports_the_truth_and_the_errors_move_it() -> None:

@@ -27,6 +27,13 @@ The robot REPORTS the nominal forward kinematics of its joint READINGS,
 ``q~ = q + N(0, s_read^2)``: ``T~_base_gripper = FK_nominal(q~)`` while the arm really is at
 ``FK_true(q)`` (after the sag).
 
+The effective truth. Part of the drawn error is exactly a constant transform in the base frame
+(``L``: what acts before joint 1's rotation or commutes with it) and part one in the flange
+frame (``R``: what acts after joint n's), ``FK_true(q) = L FK_inner(q) R``
+(:meth:`KinematicError.end_parts`, :data:`END_PARAMETERS`). No method can separate them from
+``Y`` and ``X``: a calibration on this robot finds, and its user should want, ``X_eff = R X`` and
+``Y_eff = L^{-1} Y`` (:attr:`ArmData.effective_X`, :attr:`ArmData.effective_Y`), in both setups.
+
 Pose sets (:func:`simulate_arm`). Views of the target as a user takes them: the camera on a cap
 above the target (distance 0.3-0.8 m, line of sight 10-40 degrees from the target's normal,
 aimed within a few centimetres of its centre, rolled at random about the line of sight). The
@@ -54,6 +61,7 @@ import numpy.typing as npt
 from numpy.typing import NDArray
 
 from handeye.errors import InputError
+from handeye.estimation.kinematics import Chain
 from handeye.geometry import (
     matrix_from_rotvec,
     rotvec_from_matrix,
@@ -70,6 +78,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "ARMS",
+    "END_PARAMETERS",
     "Arm",
     "ArmData",
     "ArmErrors",
@@ -148,6 +157,13 @@ class Arm:
             A[..., 1, :] = np.stack([st * ca, ct * ca, -sa, -d * sa], -1)
             A[..., 2, :] = np.stack([st * sa, ct * sa, ca, d * ca], -1)
         return A
+
+    def chain(self) -> Chain:
+        """The arm as a :class:`~handeye.estimation.kinematics.Chain` (joints ``joint_1 ..``):
+        ``T_base_gripper(q) = O_0 Rz(q_1) O_1 .. Rz(q_n) O_n``, equal to :meth:`forward`."""
+        return Chain.from_dh(
+            self.convention, self.a, self.d, self.alpha, self.offset, self.flange, name=self.name
+        )
 
     def joint_frames(self, q: npt.ArrayLike) -> tuple[Array, Array]:
         """Each joint's axis frame (..., n, 4, 4) in the base (its z axis is the joint axis), and
@@ -304,6 +320,20 @@ class ArmErrors:
         return cls(0.03, 0.5, 0.01, 0.01, 0.0)
 
 
+#: Per DH convention, the parameters of the first and the last row whose errors are END parts
+#: (:meth:`KinematicError.end_parts`): those that act before joint 1's rotation or commute with
+#: it (a turn about and a shift along its axis), and those after joint n's rotation. Standard,
+#: ``A_i = Rz(theta_i) Tz(d_i) Tx(a_i) Rx(alpha_i)``: row 1's ``offset`` and ``d`` (``a_1`` and
+#: ``alpha_1`` come after ``Rz(q_1)`` and do not commute with it), all of row n. Modified, ``A_i =
+#: Rx(alpha_{i-1}) Tx(a_{i-1}) Rz(theta_i) Tz(d_i)``: all of row 1 (its ``a`` and ``alpha`` are
+#: before ``Rz(q_1)``), row n's ``offset`` and ``d`` (its ``a`` and ``alpha`` are before
+#: ``Rz(q_n)``). Other conventions (a URDF chain) carry no DH errors.
+END_PARAMETERS: dict[str, dict[str, tuple[str, ...]]] = {
+    "standard": {"first": ("offset", "d"), "last": ("offset", "a", "d", "alpha")},
+    "modified": {"first": ("offset", "a", "d", "alpha"), "last": ("offset", "d")},
+}
+
+
 @dataclass(frozen=True, eq=False)
 class KinematicError:
     """The errors drawn for one set: (n,) joint offsets, a, d and alpha errors (radians, metres),
@@ -324,6 +354,39 @@ class KinematicError:
             d=arm.d + self.d_m,
             alpha=arm.alpha + self.alpha_rad,
         )
+
+    def inner(self, arm: Arm) -> Arm:
+        """The true arm with the END parts of these errors removed (:meth:`end_parts`): the
+        nominal values in the rows and columns of :data:`END_PARAMETERS`, the errors elsewhere."""
+        true = self.apply(arm)
+        ends = END_PARAMETERS.get(arm.convention, {})
+        values = {}
+        for name in ("offset", "a", "d", "alpha"):
+            v = getattr(true, name).copy()
+            for row in (0, arm.dof - 1):
+                if name in ends.get("first" if row == 0 else "last", ()):
+                    v[row] = getattr(arm, name)[row]
+            values[name] = v
+        return replace(true, **values)
+
+    def end_parts(self, arm: Arm) -> tuple[Array, Array]:
+        r"""``(L, R)`` (4, 4): the parts of these errors that are a constant transform in the base
+        frame (``L``) and in the flange frame (``R``), so that, exactly and at every ``q``,
+
+        .. math::
+            FK_{true}(q) = L \, FK_{inner}(q) \, R
+
+        (``FK_inner`` the forward model of :meth:`inner`; the sag, if any, acts after this and
+        is not part of it). On the chains (:meth:`Arm.chain`) ``O_0 Rz(q_1) O_1 .. Rz(q_n) O_n``
+        of the true (``t``) and inner (``i``) arms: ``P = O_1^t (O_1^i)^{-1}`` turns about and
+        moves along joint 1's axis only, so commutes with ``Rz(q_1)``, and ``L = O_0^t P
+        (O_0^i)^{-1}``; ``R = (O_n^i)^{-1} O_n^t``. No method can tell ``L`` and ``R`` from ``Y``
+        and ``X`` (eye-in-hand ``FK_inner (R X) C = L^{-1} Y``, eye-to-hand ``FK_inner (R X) =
+        (L^{-1} Y) C``): :attr:`ArmData.effective_X` and :attr:`ArmData.effective_Y`.
+        """
+        t, i = self.apply(arm).chain().links, self.inner(arm).chain().links
+        P = t[1] @ transform_inverse(i[1])
+        return t[0] @ P @ transform_inverse(i[0]), transform_inverse(i[-1]) @ t[-1]
 
     def to_dict(self) -> dict[str, object]:
         return {
@@ -464,6 +527,14 @@ class ArmData:
         The error levels and this set's drawn kinematic errors.
     camera_rotation_deg, camera_translation_mm:
         The camera noise, 1-sigma per axis.
+    base_part, flange_part:
+        (4, 4) ``L`` and ``R`` of :meth:`KinematicError.end_parts`: the arm's error that is
+        constant in the base and in the flange frame, ``FK_true = L FK_inner R``.
+
+    The EFFECTIVE truth (:attr:`effective_X`, :attr:`effective_Y`) is what a calibration on
+    this robot's reported poses can find, and what its user wants: ``L`` and ``R`` enter the
+    closure as ``FK_inner (R X) C = L^{-1} Y`` (eye-in-hand; eye-to-hand ``FK_inner (R X) =
+    (L^{-1} Y) C``), indistinguishable from ``X`` and ``Y``.
     """
 
     arm: str
@@ -480,6 +551,20 @@ class ArmData:
     kinematic_error: KinematicError
     camera_rotation_deg: float
     camera_translation_mm: float
+    base_part: Array = field(default_factory=lambda: np.eye(4))
+    flange_part: Array = field(default_factory=lambda: np.eye(4))
+
+    @property
+    def effective_X(self) -> Array:
+        """(4, 4) ``X_eff = R X``: the hand-eye transform with the flange part of the arm's error
+        absorbed (both setups)."""
+        return self.flange_part @ self.X
+
+    @property
+    def effective_Y(self) -> Array:
+        """(4, 4) ``Y_eff = L^{-1} Y``: the robot-world transform with the base part of the arm's
+        error absorbed (both setups)."""
+        return transform_inverse(self.base_part) @ self.Y
 
     def truth(self) -> dict[str, object]:
         """The truth and the settings, for a ``truth.json``."""
@@ -488,6 +573,8 @@ class ArmData:
             "setup": self.setup,
             "X": self.X.tolist(),
             "Y": self.Y.tolist(),
+            "X_effective": self.effective_X.tolist(),
+            "Y_effective": self.effective_Y.tolist(),
             "errors": asdict(self.errors),
             "kinematic_error": self.kinematic_error.to_dict(),
             "camera_noise": {
@@ -652,6 +739,7 @@ def simulate_arm(
     else:  # G X = Y C
         C = transform_inverse(Y) @ G @ X
     C_meas = add_noise(C, np.radians(camera_rotation_deg), camera_translation_mm / 1e3, gen)
+    L, R = kin.end_parts(arm)
     return ArmData(
         arm=arm.name,
         setup=setup,
@@ -667,6 +755,8 @@ def simulate_arm(
         kinematic_error=kin,
         camera_rotation_deg=float(camera_rotation_deg),
         camera_translation_mm=float(camera_translation_mm),
+        base_part=L,
+        flange_part=R,
     )
 
 
@@ -700,6 +790,8 @@ class RenderedArmSet:
     ``X`` and ``Y`` are the truth of the BOARD frame (:func:`handeye.sim.images.board_frame`):
     eye-in-hand ``Y = data.Y S``, eye-to-hand ``X = data.X S``; ``T_cam_board = true_T_cam_target
     S``. ``robot_path`` holds the reported ``T_base_gripper`` (csv), one per image, in order.
+    :attr:`effective_X` and :attr:`effective_Y` are the effective truth of the board frame
+    (:class:`ArmData`): ``R X`` and ``L^{-1} Y``.
     """
 
     data: ArmData
@@ -711,6 +803,16 @@ class RenderedArmSet:
     Y: Array
     T_cam_board: Array
     intrinsics: Intrinsics = field(repr=False)
+
+    @property
+    def effective_X(self) -> Array:
+        """(4, 4) ``R X`` of the board frame."""
+        return self.data.flange_part @ self.X
+
+    @property
+    def effective_Y(self) -> Array:
+        """(4, 4) ``L^{-1} Y`` of the board frame."""
+        return transform_inverse(self.data.base_part) @ self.Y
 
 
 def render_arm_images(
@@ -745,5 +847,7 @@ def render_arm_images(
     io.write_poses(robot_path, data.T_base_gripper, format="csv")
     X, Y = (data.X, data.Y @ S) if data.setup == "eye-in-hand" else (data.X @ S, data.Y)
     truth = {**data.truth(), "board": spec.spec, "X_board": X.tolist(), "Y_board": Y.tolist()}
+    truth["X_board_effective"] = (data.flange_part @ X).tolist()
+    truth["Y_board_effective"] = (transform_inverse(data.base_part) @ Y).tolist()
     io.atomic_write(root / "truth.json", json.dumps(truth, indent=1) + "\n")
     return RenderedArmSet(data, root, paths, robot_path, spec.spec, X, Y, T, camera)

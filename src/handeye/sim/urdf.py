@@ -26,6 +26,7 @@ import numpy.typing as npt
 from numpy.typing import NDArray
 
 from handeye.errors import InputError
+from handeye.estimation.kinematics import Chain
 from handeye.geometry import matrix_from_rotvec
 from handeye.sim.arms import Arm, inverse
 
@@ -65,6 +66,13 @@ class UrdfArm(Arm):
     origins: Array = None  # type: ignore[assignment]
     axes: Array = None  # type: ignore[assignment]
     joint_names: tuple[str, ...] = ()
+
+    def chain(self) -> Chain:
+        """The arm as a :class:`~handeye.estimation.kinematics.Chain`, its joints named as in
+        the URDF: ``T_base_tip(q) = prod_i (F_i O_i) Rot(a_i, q_i) F_tip``."""
+        return Chain.from_urdf(
+            self.origins, self.axes, self.flange, name=self.name, joint_names=self.joint_names
+        )
 
     def links(self, q: npt.ArrayLike) -> Array:
         """``O_i Rot(a_i, q_i)`` (..., n, 4, 4) at joint angles ``q`` (..., n)."""
