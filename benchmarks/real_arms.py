@@ -237,20 +237,40 @@ def run_set(task: tuple[str, str, int, str, int, dict[str, dict[str, Any]]]) -> 
         camera_translation_mm=level.camera_translation_mm,
         rng=np.random.default_rng(key),
     )
-    errors: dict[str, tuple[float, float]] = {}
+    estimates: dict[str, np.ndarray | None] = {}
     cover: dict[str, dict[str, Any]] = {}
+    cover_eff: dict[str, dict[str, Any]] = {}
     for name, options in variants.items():
         try:
             cal = handeye.calibrate(d.T_base_gripper, d.T_cam_target, setup=setup, **options)
         except handeye.HandEyeError:
-            errors[name], cover[name] = (np.nan, np.nan), {"failed": True}
+            estimates[name], cover[name], cover_eff[name] = None, {"failed": True}, {"failed": True}
             continue
-        errors[name] = x_errors(cal.X, d.X)
+        estimates[name] = cal.X
         cover[name] = uncertainty(cal, d.X)
+        cover_eff[name] = uncertainty(cal, d.effective_X)
     for name, X in opencv_all(d.T_base_gripper, d.T_cam_target, setup).items():
-        errors[f"OpenCV {name}"] = x_errors(X, d.X)
-    errors[FLOOR] = x_errors(floor_X(d, setup), d.X)
-    return {"errors": errors, "cover": cover}
+        estimates[f"OpenCV {name}"] = X
+    estimates[FLOOR] = floor_X(d, setup)
+    return scored(estimates, d.X, d.effective_X, cover, cover_eff)
+
+
+def scored(
+    estimates: dict[str, np.ndarray | None],
+    X: np.ndarray,
+    X_eff: np.ndarray,
+    cover: dict[str, dict[str, Any]],
+    cover_eff: dict[str, dict[str, Any]],
+) -> dict[str, Any]:
+    """Every method's X errors against the physical truth ``X`` (``errors``) and the effective
+    truth ``X_eff = R X`` (``errors_eff``, ``ArmData.effective_X``), failures (NaN) kept."""
+    nan = (np.nan, np.nan)
+    return {
+        "errors": {k: nan if v is None else x_errors(v, X) for k, v in estimates.items()},
+        "errors_eff": {k: nan if v is None else x_errors(v, X_eff) for k, v in estimates.items()},
+        "cover": cover,
+        "cover_eff": cover_eff,
+    }
 
 
 #: The floor: ``auto`` on the reported robot poses and the EXACT camera poses.
@@ -287,39 +307,47 @@ def render_set(task: tuple[str, str, int, str, int, dict[str, dict[str, Any]]]) 
         dets = detect_board(tmp, IMAGE_BOARD, workers=1)
     found = [det for det in dets if det.found]
     G = d.T_base_gripper[[det.found for det in dets]]
-    errors: dict[str, tuple[float, float]] = {}
+    estimates: dict[str, np.ndarray | None] = {}
     intr = calibrate_intrinsics(found, IMAGE_BOARD)
     C = opencv_poses(found, parse_board(IMAGE_BOARD), intr.K, intr.dist)
     for name, X in opencv_all(G, C, setup).items():
-        errors[f"OpenCV {name}"] = x_errors(X, rs.X)
+        estimates[f"OpenCV {name}"] = X
     cover: dict[str, dict[str, Any]] = {}
+    cover_eff: dict[str, dict[str, Any]] = {}
     for name, options in variants.items():
         try:
             ours = calibrate_from_images(
                 d.T_base_gripper, dets, IMAGE_BOARD, setup=setup, **options
             )
         except handeye.HandEyeError:
-            errors[name], cover[name] = (np.nan, np.nan), {"failed": True}
+            estimates[name], cover[name], cover_eff[name] = None, {"failed": True}, {"failed": True}
             continue
-        errors[name] = x_errors(ours.X, rs.X)
+        estimates[name] = ours.X
         cover[name] = uncertainty(ours, rs.X)
-    return {"errors": errors, "cover": cover, "found": len(found)}
+        cover_eff[name] = uncertainty(ours, rs.effective_X)
+    return {**scored(estimates, rs.X, rs.effective_X, cover, cover_eff), "found": len(found)}
 
 
 # --------------------------------------------------------------------------------------------
 # tables
 
 
-def medians(results: list[dict[str, Any]]) -> dict[str, np.ndarray]:
-    """Per method, the (rotation deg, translation mm) medians over the sets (NaN sets left out)."""
-    names = list(results[0]["errors"])
-    return {k: np.nanmedian(np.array([r["errors"][k] for r in results]), axis=0) for k in names}
+#: The truths scored against: the key suffix of the results and the name in the tables.
+TRUTHS = {"physical": "", "effective": "_eff"}
 
 
-def coverage(results: list[dict[str, Any]], name: str) -> dict[str, Any]:
+def medians(results: list[dict[str, Any]], truth: str = "physical") -> dict[str, np.ndarray]:
+    """Per method, the (rotation deg, translation mm) medians over the sets (NaN sets left out),
+    against the ``physical`` or the ``effective`` truth."""
+    key = "errors" + TRUTHS[truth]
+    names = list(results[0][key])
+    return {k: np.nanmedian(np.array([r[key][k] for r in results]), axis=0) for k in names}
+
+
+def coverage(results: list[dict[str, Any]], name: str, truth: str = "physical") -> dict[str, Any]:
     """Shares inside the 95% intervals per axis and the ellipsoid, over the sets that have a
     covariance; failures and kinds."""
-    flags = [r["cover"][name] for r in results]
+    flags = [r["cover" + TRUTHS[truth]][name] for r in results]
     failed = sum(1 for f in flags if f.get("failed"))
     usable = [f for f in flags if f.get("inside") is not None]
     kinds = sorted({str(f["kind"]) for f in flags if f.get("kind") is not None})
@@ -352,7 +380,9 @@ def in_band(x: float) -> bool:
 
 
 def summary_table(
-    cells: list[tuple[tuple[str, str, int], list[dict[str, Any]]]], ours: list[str]
+    cells: list[tuple[tuple[str, str, int], list[dict[str, Any]]]],
+    ours: list[str],
+    truth: str = "physical",
 ) -> dict[str, int]:
     """The main table: per configuration and variant, the medians, the ratios to the best
     OpenCV method, the targets and the coverage; returns the counts of targets met."""
@@ -364,11 +394,11 @@ def summary_table(
     print("|---|---|---:|---|---:|---|---:|---:|---|---:|---|---:|---:|---:|---:|---|")
     met = {"translation": 0, "rotation": 0, "both": 0, "ellipsoid": 0, "axes": 0, "rows": 0}
     for (arm, setup, n), results in cells:
-        med = medians(results)
+        med = medians(results, truth)
         br, bt = best(med, 0), best(med, 1)
         for name in ours:
             rr, rt = med[name][0] / med[br][0], med[name][1] / med[bt][1]
-            cov = coverage(results, name)
+            cov = coverage(results, name, truth)
             ok_t, ok_r = rt <= TARGET_TRANSLATION, rr <= TARGET_ROTATION
             met["rows"] += 1
             met["translation"] += ok_t
@@ -389,10 +419,12 @@ def summary_table(
     return met
 
 
-def methods_table(cells: list[tuple[tuple[str, str, int], list[dict[str, Any]]]]) -> None:
+def methods_table(
+    cells: list[tuple[tuple[str, str, int], list[dict[str, Any]]]], truth: str = "physical"
+) -> None:
     """Every method's medians, rotation (deg) / translation (mm), per configuration."""
     configs = [c for c, _ in cells]
-    meds = [medians(r) for _, r in cells]
+    meds = [medians(r, truth) for _, r in cells]
     names = list(dict.fromkeys(k for m in meds for k in m))
     print("| method | " + " | ".join(f"{a} {s} {n}" for a, s, n in configs) + " |")
     print("|---|" + "---:|" * len(configs))
@@ -403,6 +435,36 @@ def methods_table(cells: list[tuple[tuple[str, str, int], list[dict[str, Any]]]]
             for m in meds
         ]  # fmt: skip
         print(f"| {name} | " + " | ".join(row) + " |")
+
+
+#: What each truth is, for the tables' headings.
+TRUTH_TEXT = {
+    "physical": "against the physical truth X",
+    "effective": "against the effective truth X_eff = R X (the flange part R of the arm's error "
+    "absorbed: ArmData.effective_X)",
+}
+
+
+def print_tables(
+    cells: list[tuple[tuple[str, str, int], list[dict[str, Any]]]],
+    ours: list[str],
+    truth: str,
+    sets: int,
+) -> None:
+    """The summary table, its count of targets met, and every method's medians, against one
+    truth."""
+    print(f"#### X error {TRUTH_TEXT[truth]}\n")
+    print(f"Median over {sets} sets per configuration.\n")
+    met = summary_table(cells, ours, truth)
+    print(
+        f"\nTargets over {met['rows']} rows ({truth} truth): translation <= "
+        f"{TARGET_TRANSLATION}x best OpenCV in {met['translation']}, rotation <= "
+        f"{TARGET_ROTATION}x in {met['rotation']}, both in {met['both']}; 6-dof ellipsoid "
+        f"coverage in 90-97% in {met['ellipsoid']}, every axis in 90-97% in {met['axes']}.\n"
+    )
+    print(f"All methods, median rotation (deg) / translation (mm), {truth} truth:\n")
+    methods_table(cells, truth)
+    print()
 
 
 def run_cells(args: argparse.Namespace, level: str, variants: dict[str, dict[str, Any]]) -> list:
@@ -441,6 +503,13 @@ def main() -> int:
         metavar="NAME=JSON",
         help="a handeye variant: keywords of handeye.calibrate as a JSON object",
     )
+    parser.add_argument(
+        "--truth",
+        nargs="+",
+        choices=list(TRUTHS),
+        default=list(TRUTHS),
+        help="score against the physical X, the effective X_eff = R X, or both (default)",
+    )
     parser.add_argument("--processes", type=int, default=1)
     parser.add_argument("--images", action="store_true", help="rendered image sets (slow)")
     parser.add_argument("--smoke", action="store_true", help="a tiny run for the test suite")
@@ -472,17 +541,8 @@ def main() -> int:
     for level in args.levels:
         cells = run_cells(args, level, variants)
         print(f"\n### Level `{level}`: {LEVELS[level].describe()}\n")
-        print(f"X error, median over {args.sets} sets per configuration.\n")
-        met = summary_table(cells, ours)
-        rows = met["rows"]
-        print(
-            f"\nTargets over {rows} rows: translation <= {TARGET_TRANSLATION}x best OpenCV in "
-            f"{met['translation']}, rotation <= {TARGET_ROTATION}x in {met['rotation']}, both in "
-            f"{met['both']}; 6-dof ellipsoid coverage in 90-97% in {met['ellipsoid']}, every "
-            f"axis in 90-97% in {met['axes']}.\n"
-        )
-        print("All methods, median rotation (deg) / translation (mm):\n")
-        methods_table(cells)
+        for truth in args.truth:
+            print_tables(cells, ours, truth, args.sets)
     print(
         f"\n({time.perf_counter() - started:.0f} s; levels: "
         + json.dumps({k: asdict(LEVELS[k]) for k in args.levels})

@@ -352,4 +352,6 @@ def test_real_arms_benchmark_smoke_runs() -> None:
         -2000:
     ]
     assert "| OpenCV TSAI (base2gripper) |" in out
+    assert "#### X error against the effective truth X_eff = R X" in out
+    assert out.count("| floor (auto, camera exact) |") == 2  # both truths
     assert (REPO / "benchmarks" / "real_arms.py").is_file()
