@@ -16,7 +16,10 @@ errors stay, as on one real arm) and calibrates the 5 + 10 (planned) or 5 + 30 (
 with ``auto``. The measured 1-sigma of X is the RMS error against the truth over the draws
 (rotation and translation, the norm over the three axes: sqrt of the trace), bias included;
 the predicted one is the planner's, from the information at the 5-pose estimate with its
-estimated noise levels.
+estimated noise levels. Both tables are printed twice: against the physical truth ``X`` and
+against the EFFECTIVE truth ``X_eff = R X`` (``ArmData.effective_X``: the part ``R`` of the arm's
+error that is a constant transform in the flange frame, absorbed by X whatever the method); the
+prediction is of the effective X by construction, the model cannot see ``R``.
 
 Run: ``PYTHONPATH=src python benchmarks/planning.py [--rigs N] [--draws K] [--processes P]
 [--smoke]``.
@@ -72,7 +75,9 @@ def x_error(cal, X: np.ndarray) -> np.ndarray:
 
 
 def monte_carlo(data, arm, q: np.ndarray, draws: int, seed: int) -> np.ndarray:
-    """(draws, 6) errors of X calibrated from the poses at joints ``q``."""
+    """(draws, 2, 6) errors of X calibrated from the poses at joints ``q``: against the physical
+    truth ``data.X`` and against the effective truth ``data.effective_X`` (``R X``, the flange
+    part of the arm's error absorbed)."""
     gen = np.random.default_rng(seed)
     errors = []
     for _ in range(draws):
@@ -81,7 +86,7 @@ def monte_carlo(data, arm, q: np.ndarray, draws: int, seed: int) -> np.ndarray:
             cal = handeye.calibrate(G, C, setup=data.setup)
         except HandEyeError:
             continue
-        errors.append(x_error(cal, data.X))
+        errors.append([x_error(cal, data.X), x_error(cal, data.effective_X)])
     return np.array(errors)
 
 
@@ -150,7 +155,10 @@ def trial(task: tuple) -> dict | None:
         return None
 
     def rms(e: np.ndarray, part: slice) -> float:
-        return float(np.sqrt(np.mean(np.sum(e[:, part] ** 2, axis=1))))
+        return float(np.sqrt(np.mean(np.sum(e[:, 0, part] ** 2, axis=1))))
+
+    def rms_eff(e: np.ndarray, part: slice) -> float:
+        return float(np.sqrt(np.mean(np.sum(e[:, 1, part] ** 2, axis=1))))
 
     return {
         "seed": seed,
@@ -166,6 +174,12 @@ def trial(task: tuple) -> dict | None:
         "random_trans_mm": 1e3 * rms(e_rand, slice(3, 6)),
         "random10_rot_deg": np.degrees(rms(e_rand10, slice(0, 3))),
         "random10_trans_mm": 1e3 * rms(e_rand10, slice(3, 6)),
+        "planned_eff_rot_deg": np.degrees(rms_eff(e_plan, slice(0, 3))),
+        "planned_eff_trans_mm": 1e3 * rms_eff(e_plan, slice(3, 6)),
+        "random_eff_rot_deg": np.degrees(rms_eff(e_rand, slice(0, 3))),
+        "random_eff_trans_mm": 1e3 * rms_eff(e_rand, slice(3, 6)),
+        "random10_eff_rot_deg": np.degrees(rms_eff(e_rand10, slice(0, 3))),
+        "random10_eff_trans_mm": 1e3 * rms_eff(e_rand10, slice(3, 6)),
         "predicted_rot_deg": float(np.linalg.norm(p.sigma_rotation_deg[-1])),
         "predicted_trans_mm": float(np.linalg.norm(p.sigma_translation_mm[-1])),
         "reached": int(ok_plan.sum()),
@@ -174,19 +188,20 @@ def trial(task: tuple) -> dict | None:
     }
 
 
-def report(rows: list[dict], asked: int, draws: int) -> None:
+def sigma_tables(rows: list[dict], truth: str) -> None:
+    """The measured 1-sigma of the designs and the predicted / measured table, against the
+    physical truth (``truth=""``) or the effective one (``"eff_"``)."""
+
     def col(key: str) -> np.ndarray:
         return np.array([r[key] for r in rows])
 
-    print(f"\n{len(rows)} of {asked} rigs ({draws} Monte Carlo draws per design), "
-          f"5 recorded poses + {N_PLANNED} planned or + {N_RANDOM} random.\n")  # fmt: skip
     print("| 1-sigma of X (RMS error, MC) | median, 5 + 10 planned | median, 5 + 30 random | "
           "planned / random 30, median over rigs | rigs where planned <= random 30 | "
           "median, 5 + 10 random | planned / random 10, median |")  # fmt: skip
     print("|---|---|---|---|---|---|---|")
     for part, unit in (("rot", "deg"), ("trans", "mm")):
-        a, b = col(f"planned_{part}_{unit}"), col(f"random_{part}_{unit}")
-        c = col(f"random10_{part}_{unit}")
+        a, b = col(f"planned_{truth}{part}_{unit}"), col(f"random_{truth}{part}_{unit}")
+        c = col(f"random10_{truth}{part}_{unit}")
         print(f"| {'rotation' if part == 'rot' else 'translation'} ({unit}) | {np.median(a):.4f} "
               f"| {np.median(b):.4f} | {np.median(a / b):.3f} | {np.mean(a <= b):.0%} | "
               f"{np.median(c):.4f} | {np.median(a / c):.3f} |")  # fmt: skip
@@ -196,13 +211,28 @@ def report(rows: list[dict], asked: int, draws: int) -> None:
     )
     print("|---|---|---|---|")
     for part, unit in (("rot", "deg"), ("trans", "mm")):
-        p, m = col(f"predicted_{part}_{unit}"), col(f"planned_{part}_{unit}")
+        p, m = col(f"predicted_{part}_{unit}"), col(f"planned_{truth}{part}_{unit}")
         r = p / m
         pooled = np.sqrt(np.mean(p**2)) / np.sqrt(np.mean(m**2))
         print(
             f"| {'rotation' if part == 'rot' else 'translation'} | {np.median(r):.3f} | "
             f"{pooled:.3f} | {np.mean(np.abs(r - 1) <= 0.2):.0%} |"
         )
+
+
+def report(rows: list[dict], asked: int, draws: int) -> None:
+    def col(key: str) -> np.ndarray:
+        return np.array([r[key] for r in rows])
+
+    print(f"\n{len(rows)} of {asked} rigs ({draws} Monte Carlo draws per design), "
+          f"5 recorded poses + {N_PLANNED} planned or + {N_RANDOM} random.\n")  # fmt: skip
+    sigma_tables(rows, "")
+    print(
+        "\nAgainst the EFFECTIVE truth X_eff = R X (ArmData.effective_X: the flange part R of "
+        "the arm's error absorbed, which no method can tell from X; the planner's prediction is "
+        "of this X by construction):\n"
+    )
+    sigma_tables(rows, "eff_")
     T, jack = col("adequacy"), col("jackknife")
     print(
         "\n| predicted / measured, the prediction inflated by the 5 poses' adequacy statistic T "
