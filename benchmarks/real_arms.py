@@ -32,6 +32,12 @@ R_est^T)``, ``b = t_true - t_est``), the least and largest share over the three 
 three translation axes, and inside the 95% ellipsoid of all six (chi-square(6)); target 90-97%.
 ``uncertainty.kind`` of ``result.to_dict()`` is shown when the result has it.
 
+Every table twice (``--truth``, default both): against the PHYSICAL truth ``X`` and against the
+EFFECTIVE truth ``X_eff = R X`` (``ArmData.effective_X``, with images
+``RenderedArmSet.effective_X``), where ``R`` is the part of the arm's kinematic error that is a
+constant transform in the flange frame: no method can tell it from X (``FK_true = L FK_inner
+R``, so eye-in-hand ``FK_inner (R X) C = L^-1 Y``), and X_eff is the X to use with this robot.
+
 ``--images``: rendered image sets instead (a 9x6 chessboard of 25 mm squares through
 ``handeye.sim.images``'s camera and degradations; views that show the whole board), ours
 ``handeye.vision.calibrate_from_images`` (:data:`IMAGE_VARIANTS`: the defaults, and
@@ -40,10 +46,11 @@ the same detections, ``solvePnP``, the methods above), by the functions of
 ``benchmarks/rendered_sets.py``; 12 images a set and fewer sets (default 30).
 
 Run: ``python benchmarks/real_arms.py [--sets 200] [--arms ...] [--setups ...] [--poses 10 20 40]
-[--levels realistic] [--variant NAME=JSON] [--processes 1] [--images] [--smoke]``. Tables
-(markdown) go to stdout, progress to stderr. ``--smoke`` is the test suite's run (two sets of the
-first arm, both setups, one pose count; the figures mean nothing). With ``--images`` the level's
-camera noise is not used: the camera's error is that of the images.
+[--levels realistic] [--variant NAME=JSON] [--truth physical effective] [--processes 1]
+[--images] [--smoke]``. Tables (markdown) go to stdout, progress to stderr. ``--smoke`` is the
+test suite's run (two sets of the first arm, both setups, one pose count; the figures mean
+nothing). With ``--images`` the level's camera noise is not used: the camera's error is that of
+the images.
 """
 
 from __future__ import annotations
