@@ -321,6 +321,13 @@ def test_rendered_images_show_the_board_where_the_truth_says() -> None:
     np.testing.assert_allclose(truth["X_board"], rs.X)
     # eye-to-hand, board frame: G X_board = Y T_cam_board
     np.testing.assert_allclose(d.true_T_base_gripper @ rs.X, d.Y @ rs.T_cam_board, atol=1e-12)
+    # and the effective truth of the board frame closes the inner chain
+    G_inner = d.kinematic_error.inner(ARMS["ur5e"]).forward(d.joints)
+    np.testing.assert_allclose(
+        G_inner @ rs.effective_X, rs.effective_Y @ rs.T_cam_board, atol=1e-12
+    )
+    np.testing.assert_allclose(truth["X_board_effective"], rs.effective_X)
+    np.testing.assert_allclose(truth["Y_board_effective"], rs.effective_Y)
 
 
 def test_cli_simulate_arm(tmp_path) -> None:
