@@ -76,25 +76,17 @@ def pose_results() -> dict[str, dict[str, Any]]:
 
     rig = simulate_cameras(12, 2, rng=5, missing=0.1)
     out["cameras"] = handeye.calibrate_cameras(rig.T_base_gripper, list(rig.T_cam_target))
-    from handeye.sim.arms import simulate_arm
+    from handeye.sim.arms import ARMS, simulate_arm
 
     arm = simulate_arm("ur5e", 12, rng=6)
     out["joints"] = handeye.calibrate(
         arm.T_base_gripper,
         arm.T_cam_target,
         joints=arm.joint_readings,
-        kinematics=chain_of("ur5e"),
+        kinematics=ARMS["ur5e"].chain(),
         robot_model="links",
     )
     return {name: cal.to_dict() for name, cal in out.items()}
-
-
-def chain_of(name: str) -> handeye.Chain:
-    """A published arm of handeye.sim.arms as a chain."""
-    from handeye.sim.arms import ARMS
-
-    a = ARMS[name]
-    return handeye.Chain.from_dh(a.convention, a.a, a.d, a.alpha, a.offset, a.flange, name=name)
 
 
 def image_results() -> dict[str, dict[str, Any]]:

@@ -27,8 +27,7 @@ SETUPS = ("eye-in-hand", "eye-to-hand")
 
 
 def chain_of(name: str) -> Chain:
-    arm = ARMS[name]
-    return Chain.from_dh(arm.convention, arm.a, arm.d, arm.alpha, arm.offset, arm.flange, name=name)
+    return ARMS[name].chain()
 
 
 def small_transforms(gen: np.random.Generator, k: int, deg: float, mm: float) -> np.ndarray:

@@ -225,18 +225,14 @@ def joint_options(args: argparse.Namespace) -> bool:
 def kinematics_from_args(args: argparse.Namespace) -> Any:
     """The robot's kinematic chain (:class:`handeye.estimation.kinematics.Chain`) of ``--urdf
     FILE --tip LINK [--base LINK]`` or ``--arm NAME``, or None without either."""
-    from handeye.estimation.kinematics import Chain
-
     if getattr(args, "urdf", None):
         from handeye.sim.urdf import load_urdf
 
-        u = load_urdf(args.urdf, args.tip, args.base)
-        return Chain.from_urdf(u.origins, u.axes, u.flange, joint_names=u.joint_names, name=u.name)
+        return load_urdf(args.urdf, args.tip, args.base).chain()
     if getattr(args, "arm", None):
         from handeye.sim.arms import get_arm
 
-        a = get_arm(args.arm)
-        return Chain.from_dh(a.convention, a.a, a.d, a.alpha, a.offset, a.flange, name=a.name)
+        return get_arm(args.arm).chain()
     return None
 
 
