@@ -246,3 +246,22 @@ def test_report_shows_the_robot_model() -> None:
     assert "link errors are estimated with X and Y" in html
     assert "Largest link error: between joint_" in html
     assert "robot model (links): links (link errors of about" in str(cal)
+
+
+def test_compare_takes_the_link_models_own_covariance() -> None:
+    """Two calibrations of one rig with the link model: compare uses their reported
+    covariances (block-diagonal: the pose likelihood's correlations do not apply) and finds no
+    move; a camera moved by 3 mm is found."""
+    d = rig("ur5e", 40, "eye-in-hand", 9, reading_deg=0.005)
+    kw = {"joints": d["q"], "kinematics": d["chain"], "robot_model": "links"}
+    a = handeye.calibrate(d["G"][:20], d["C"][:20], **{**kw, "joints": d["q"][:20]})
+    b = handeye.calibrate(d["G"][20:], d["C"][20:], **{**kw, "joints": d["q"][20:]})
+    same = handeye.compare(a, b)
+    assert not same.moved
+    from handeye.compare import covariance_dict
+
+    assert covariance_dict(a)["covariance"]["correlations"] == "within X and within Y"
+    moved = transform_from(np.eye(3), np.array([0.003, 0.0, 0.0]))
+    C = transform_inverse(moved) @ d["C"][20:]  # the camera 3 mm along x of the gripper
+    c = handeye.calibrate(d["G"][20:], C, **{**kw, "joints": d["q"][20:]})
+    assert handeye.compare(a, c).moved

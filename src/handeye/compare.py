@@ -265,7 +265,13 @@ def covariance_12(calibration: Any) -> tuple[Array, bool]:
     if not isinstance(calibration, Calibration) and fit is not None:  # images: the corners' fit
         return _congruent(np.asarray(fit.covariance, dtype=np.float64)[:12, :12], cx, cy), True
     cal = _pose_level(calibration)
-    if cal is None or cal.T_base_gripper is None or cal.T_cam_target is None or cal.noise is None:
+    if (
+        cal is None
+        or cal.T_base_gripper is None
+        or cal.T_cam_target is None
+        or cal.noise is None
+        or _link_model(cal)
+    ):
         diag = np.full((12, 12), np.nan)
         diag[:6, :6], diag[6:, 6:] = cx, cy
         bad = np.isnan(np.diag(diag))
@@ -274,6 +280,13 @@ def covariance_12(calibration: Any) -> tuple[Array, bool]:
     G, C = cal.T_base_gripper[keep], cal.T_cam_target[keep]
     L = covariance_of(information(G, C, cal.X, cal.Y, setup=cal.setup, noise=cal.noise.model))
     return _congruent(L, cx, cy), True
+
+
+def _link_model(cal: Calibration) -> bool:
+    """Whether X and Y are those of the robot's link model (:mod:`handeye.robot_model`): its
+    covariance is its own fit's, not the pose likelihood's, whose correlations and noise levels
+    do not apply."""
+    return cal.robot_model is not None and cal.robot_model.chosen == "links"
 
 
 def _nan_rows(bad: NDArray[np.bool_]) -> Array:
@@ -346,7 +359,7 @@ def _noise_terms(calibration: Any, C: Array) -> tuple[Array, Array]:
     reports a jackknife, or it is not a pose calibration with its poses."""
     none = np.zeros((0, 12, 12)), np.zeros((12, 12))
     cal = calibration if isinstance(calibration, Calibration) else None
-    if cal is None or cal.noise is None or cal.noise.source != "estimated":
+    if cal is None or cal.noise is None or cal.noise.source != "estimated" or _link_model(cal):
         return none
     if cal.uncertainty is not None and cal.uncertainty.kind != "linearised":
         return none
