@@ -85,3 +85,12 @@ def test_image_adequacy_runs() -> None:
 def test_uncertainty_benchmark_runs() -> None:
     out = run_benchmark("uncertainty.py", "--smoke")
     assert "| eye-to-hand | 10 |" in out and "| heteroscedastic | 10 |" in out, out[-2000:]
+
+
+def test_robot_model_benchmark_runs() -> None:
+    """benchmarks/robot_model.py --smoke: the link model's table, against both truths."""
+    pytest.importorskip("cv2", reason="the benchmark runs OpenCV side by side")
+    out = run_benchmark("robot_model.py", "--smoke", "--processes", "1")
+    assert "| ur5e | eye-in-hand | 10 | physical |" in out
+    assert "| ur5e | eye-to-hand | 10 | effective |" in out
+    assert "95% ellipsoid holds X_eff" in out
