@@ -17,6 +17,11 @@ r"""Hand-eye calibration from images of a calibration board: the whole pipeline.
    robot pose, a misdetection) are reported and left out.
 6. **The pose-based start**: the ``auto`` pipeline (:func:`handeye.calibration.calibrate_auto`,
    with the selection's doctor) once, on the chosen poses of the images kept.
+   With the joint readings and the robot's chain (``joints=``, ``kinematics=``), the robot's
+   error model is then chosen on that start (:func:`handeye.robot_model.with_robot_model`: the
+   poses as reported or the chain's inner link errors, by held-out prediction of the camera
+   poses); with the link model chosen, every later step takes the corrected flange poses
+   ``chain.forward(q, E)`` as the robot poses, the link errors ``E`` held at that estimate.
 7. **Refinement on the corners** through the robot chain
    (:func:`handeye.estimation.reprojection.refine_reprojection`): X, Y and, when the intrinsics
    were calibrated from these images, the intrinsics, from every corner of every used image, the
@@ -72,6 +77,7 @@ from handeye.calibration import (
 from handeye.diagnostics.doctor import apply_fixes
 from handeye.diagnostics.quality import pose_residuals, predicted_camera_poses
 from handeye.errors import CalibrationFailedError, InputError
+from handeye.estimation.kinematics import Chain
 from handeye.estimation.model import Loss, NoiseModel, check_loss
 from handeye.estimation.reprojection import (
     Corners,
@@ -80,10 +86,12 @@ from handeye.estimation.reprojection import (
     refine_reprojection,
     scaled,
 )
+from handeye.geometry import matrix_from_rotvec
 from handeye.motions import Pairing
 from handeye.poses import Poses, check_setup
-from handeye.records import ScaleEstimate, Uncertainty
+from handeye.records import RobotModel, ScaleEstimate, Uncertainty
 from handeye.result import Calibration, Frames
+from handeye.robot_model import check_kinematics, check_robot_model, with_robot_model
 from handeye.validation import check_transforms
 from handeye.vision.boards import AutoChessboard, Board, parse_board
 from handeye.vision.detection import Detection, detect_board, list_images, resolve_board
@@ -320,6 +328,9 @@ def calibrate_from_images(
     frames: Frames | None = None,
     image_limits: ImageLimits | None = None,
     progress: StageCallback | None = None,
+    joints: npt.ArrayLike | None = None,
+    kinematics: Chain | None = None,
+    robot_model: str = "auto",
     **calibrate_options: Any,
 ) -> ImageCalibration:
     """Calibrate X and Y from robot poses and images of a calibration board.
@@ -370,6 +381,16 @@ def calibrate_from_images(
     force:
         Return a failed fit (corners through the chain beyond any plausible error, many times
         their PnP error) with a warning instead of raising CalibrationFailedError.
+    joints, kinematics, robot_model:
+        The robot's joint readings (n, dof), one row per robot pose (so per image), and its
+        chain (:class:`~handeye.estimation.kinematics.Chain`), whose forward kinematics of the
+        readings must be the robot poses (to 1 mm / 0.1 deg); then the robot's error model is
+        chosen on the pose-based start as :func:`handeye.calibrate` chooses it
+        (:mod:`handeye.robot_model`; ``"auto"``, ``"poses"`` or ``"links"``). With the link
+        model, the refinement on the corners and all after it take the corrected flange poses,
+        the link errors held at the start's estimate (their uncertainty is not in the
+        jackknife over images); with the poses, the result is the one without joints. The
+        result carries the choice (``robot_model``). Needs ``method="auto"``.
     calibrate_options:
         The options of :func:`handeye.calibrate` for the pose-based start: ``noise``,
         ``strict``, ``fix_conventions`` (robot-side fixes are then used throughout), ``seed``
@@ -383,12 +404,14 @@ def calibrate_from_images(
     ------
     InputError
         For unequal numbers of images and robot poses, no images, a board found in no image or
-        in fewer than 3, bad robot poses or intrinsics, an unknown ``scale``.
+        in fewer than 3, bad robot poses or intrinsics, an unknown ``scale``, joint readings
+        that are not those of the robot poses (naming the first pose, i.e. image).
     CalibrationFailedError
         When the corners through the chain are many times what their PnP poses leave
         (:data:`handeye.vision.models.FAILED_RATIO`), unless ``force``.
     """
     G_all = _robot_poses(T_base_gripper, method)
+    q_all = _joint_readings(joints, kinematics, robot_model, G_all, method)
     loss = check_loss(loss)
     if scale not in ("fixed", "estimate", "auto"):
         raise InputError(f"scale must be 'fixed', 'estimate' or 'auto'; got {scale!r}")
@@ -409,6 +432,10 @@ def calibrate_from_images(
     G = G_all[final_used]
     report("start", f"the pose-based auto start on {len(final_used)} images")
     start = _start(G, T, setup, frames, selection, calibrate_options)
+    if q_all is not None and kinematics is not None:
+        robot = (q_all, final_used, kinematics, robot_model, bool(selection.diagnosis.findings))
+        start, G_all = _link_model(start, robot, G_all)
+        G = G_all[final_used]
     selection = _consistency(selection, start, G_all[used], candidates, board, setup)
     # the pose-level covariance is not the result's when the corners refine it
     warnings = [w for w in start.warnings if not (method == "auto" and FEW_POSES_WARNING in w)]
@@ -453,6 +480,70 @@ def calibrate_from_images(
         adequacy=solved.adequacy,
         model_choice=solved.choice,
     )
+
+
+def _joint_readings(
+    joints: npt.ArrayLike | None,
+    kinematics: Chain | None,
+    robot_model: str,
+    G: Array,
+    method: str,
+) -> Array | None:
+    """The joint readings (n, dof) validated at the door as :func:`handeye.calibrate` does
+    (:func:`~handeye.robot_model.check_kinematics`: with the chain, one finite row per robot
+    pose, its forward kinematics at the robot pose), or None without joints."""
+    check_robot_model(robot_model)
+    if joints is None and kinematics is None:
+        return None
+    if method != "auto":
+        raise InputError(
+            f"joints= (the robot's link model) needs method='auto'; not method={method!r} "
+            "(a closed form takes the robot poses as reported)"
+        )
+    try:
+        return check_kinematics(joints, kinematics, G)
+    except InputError as error:
+        message = str(error) if str(error).startswith("joints") else f"joints: {error}"
+        raise InputError(
+            f"{message} (robot pose k, and its joint readings k, pair with image k)"
+        ) from error
+
+
+def _link_model(
+    start: Calibration,
+    robot: tuple[Array, list[int], Chain, str, bool],
+    G_all: Array,
+) -> tuple[Calibration, Array]:
+    """Stage 1 of the robot's link model: the pose-based start with the robot's error model
+    chosen from the joint readings of the images kept
+    (:func:`~handeye.robot_model.with_robot_model`, by held-out prediction of their camera
+    poses), and every robot pose (n, 4, 4) the refinement then takes: as reported when the poses
+    are chosen (the result is then the one without joints, plus the record), else the corrected
+    flange poses ``chain.forward(q, E)`` at the link errors ``E`` of the chosen fit (held there
+    in the corner refinement: their uncertainty is not in the images' jackknife). ``robot``: the
+    readings of every image, the images kept, the chain, the mode and whether the selection
+    fixed the robot poses' conventions (then the readings no longer give them: not used)."""
+    q_all, kept, chain, mode, fixed = robot
+    if fixed:
+        return start.with_warnings(
+            "the robot's link model is not used: the selection fixed the robot poses' "
+            "conventions, so the joint readings no longer give them"
+        ), G_all
+    linked = with_robot_model(start, q_all[kept], chain, mode)
+    record = linked.robot_model
+    if record is None or record.chosen == "poses":
+        return linked, G_all
+    return linked, chain.forward(q_all, _link_error_matrices(record))
+
+
+def _link_error_matrices(record: RobotModel) -> Array:
+    """The inner link errors ``E_i`` (dof - 1, 4, 4) of a :class:`~handeye.records.RobotModel`
+    (its ``rotation_deg`` rotation vectors and ``translation_mm``)."""
+    errors = record.link_errors
+    E = np.broadcast_to(np.eye(4), (len(errors), 4, 4)).copy()
+    E[:, :3, :3] = matrix_from_rotvec(np.radians([e["rotation_deg"] for e in errors]))
+    E[:, :3, 3] = 1e-3 * np.array([e["translation_mm"] for e in errors])
+    return E
 
 
 def _calibration(

@@ -35,7 +35,7 @@ from handeye.estimation.model import check_loss
 from handeye.estimation.reprojection import Corners, ReprojectionFit, chain_reprojection, scaled
 from handeye.geometry.camera import project
 from handeye.motions import Setup
-from handeye.records import CornerRefinement, Refinement, jsonable
+from handeye.records import CornerRefinement, Refinement, RobotModel, jsonable
 from handeye.result import Calibration, Frames
 from handeye.vision.boards import parse_board
 from handeye.vision.intrinsics import Intrinsics
@@ -349,6 +349,14 @@ class ImageCalibration:
     @property
     def T_cam_target(self) -> Array | None:
         return self.calibration.T_cam_target
+
+    @property
+    def robot_model(self) -> RobotModel | None:
+        """The robot's error model chosen from the joint readings on the pose-based start
+        (:mod:`handeye.robot_model`), None without joints; with the link model chosen, the
+        robot poses of the result are the corrected flange poses, the link errors held at
+        their pose-level estimate in the refinement on the corners."""
+        return self.calibration.robot_model
 
     @property
     def final_fit(self) -> Refinement | None:
