@@ -83,10 +83,8 @@ def test_usage_errors_are_one_line(sim, capsys, extra, message):
 def test_joints_are_refused_where_they_do_not_go_yet(sim, capsys):
     joints = ["--joints", str(sim / "joints.csv"), "--arm", "ur5e"]
     robot, camera = files(sim, "robot.csv", "camera.csv")
-    board = ["--board", "chessboard:9x6:0.02"]
     bag = ["--bag", str(sim), "--robot-frames", "a:b", "--camera-topic", "/c"]
     cases = [
-        (["--robot", robot, "--images", str(sim), *board], "not yet with images"),
         (["--robot", robot, "--camera", camera, "--camera", camera], "not yet with several"),
         (["--robot", robot, "--camera", camera, "--time-offset", "auto"], "not yet with --time"),
         (bag, "read the joints from the bag: --joints-topic TOPIC"),

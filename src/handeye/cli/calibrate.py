@@ -17,6 +17,7 @@ from handeye.cli.common import (
     add_quiet_argument,
     calibrate_for_cli,
     calibrate_poses_for_cli,
+    check_joint_poses,
     check_output_name,
     check_outputs,
     deliver,
@@ -281,10 +282,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _refuse_joints_with(args: argparse.Namespace, cameras: int) -> None:
-    """Joint readings go with one camera's poses from files or a bag, for now."""
+    """Joint readings go with one camera: its poses from files or a bag, or its images."""
     option = "--joints" if args.joints else "--joints-topic"
-    if args.images or args.board:
-        raise InputError(f"{option}: not yet with images (--images); give camera poses (--camera)")
     if cameras > 1:
         raise InputError(f"{option}: not yet with several cameras; give one --camera")
     if args.time_offset is not None:
@@ -294,7 +293,7 @@ def _refuse_joints_with(args: argparse.Namespace, cameras: int) -> None:
             f"{option}: the robot's link model needs --method auto (a closed form takes the "
             f"poses as reported); not --method {args.method}"
         )
-    if args.scale not in (None, "fixed"):
+    if args.scale not in (None, "fixed") and not (args.images or args.board):
         raise InputError(
             f"{option}: the robot's link model needs a fixed scale; not --scale {args.scale}"
         )
@@ -342,13 +341,14 @@ def run_images(args: argparse.Namespace, exports: Any, noise: Any, frames: Any) 
     :func:`handeye.vision.pipeline.calibrate_from_images`."""
     from handeye.vision.pipeline import calibrate_from_images
 
-    if not (args.images and args.board and args.robot):
+    if not (args.images and args.board and (args.robot or args.joints)):
         raise InputError(
-            "calibration from images needs --robot FILE, --images DIR and --board SPEC"
+            "calibration from images needs --robot FILE (or --joints FILE with the kinematics), "
+            "--images DIR and --board SPEC"
         )
     if args.camera or args.bag:
         raise InputError("give camera poses (--camera or --bag) or --images, not both")
-    G, robot_source = read_robot(args)
+    G, robot_source, robot = _image_robot(args)
     detections, board = detect_with_progress(args, expected=len(G), robot_source=robot_source)
     stages = StageLines(args.quiet)
     try:
@@ -373,6 +373,7 @@ def run_images(args: argparse.Namespace, exports: Any, noise: Any, frames: Any) 
                 seed=args.seed,
                 pairing=args.pairing,
                 progress=stages,
+                **robot,
             ),
         )
     finally:
@@ -387,9 +388,46 @@ def run_images(args: argparse.Namespace, exports: Any, noise: Any, frames: Any) 
         "intrinsics": args.intrinsics or "calibrated from the images",
         "pairs": len(G),
     }
+    if robot:
+        result["inputs"].update(joints=args.joints, kinematics=robot["kinematics"].name)
     images = None
     if args.report:
         from handeye.vision.overlays import report_images
 
         images = report_images(calibration)
     return deliver(args, result, calibration, exports, images=images)
+
+
+def _image_robot(args: argparse.Namespace) -> tuple[Array, str, dict[str, Any]]:
+    """The robot poses of the images (``--robot``; with ``--joints`` and no ``--robot``, the
+    chain's forward kinematics of the readings), where they come from and, with ``--joints``,
+    the keywords ``joints``, ``kinematics`` and ``robot_model`` of ``calibrate_from_images``:
+    the readings paired with the robot poses by stamp or by order
+    (:func:`handeye.io.joints_for_poses`) and checked against them, naming the file lines."""
+    from handeye import io
+
+    if not args.joints:
+        G, source = read_robot(args)
+        return G, source, {}
+    kinematics = kinematics_from_args(args)
+    joints = io.read_joints(args.joints, kinematics.joint_names, args.joint_units or "rad")
+    if args.robot:
+        G, source = read_robot(args)
+        robot = io.read_poses(
+            args.robot,
+            args.robot_format,
+            units=str(args.robot_units or args.units or "m"),
+            quaternion_order=args.quaternion_order,
+        )
+        joints, _ = io.joints_for_poses(joints, robot, tolerance=args.stamp_tolerance)
+        check_joint_poses(
+            kinematics,
+            joints.values,
+            G,
+            lambda i: f"{robot.location(i)} (image {i}; joints: {joints.location(i)})",
+        )
+    else:  # the robot logs joints only: its poses are their forward kinematics
+        G = kinematics.forward(joints.values)
+        source = f"the forward kinematics of {joints.source} ({kinematics.name})"
+    model = args.robot_model or "auto"
+    return G, source, {"joints": joints.values, "kinematics": kinematics, "robot_model": model}

@@ -1,0 +1,165 @@
+"""``calibrate_from_images(..., joints=, kinematics=)``: the robot's link model in the image
+pipeline, on a rendered set of a simulated UR5e with realistic link errors (clean 1024x768 images
+of a 9x6 board, so the camera is nearly exact and the robot's error dominates): the result carries
+the choice, ``robot_model="poses"`` is bit for bit the result without joints, the link model moves
+X toward the effective truth ``R X``, bad joint readings fail at the door naming the pose, and
+``handeye calibrate --images --joints`` end to end."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from handeye import io
+from handeye.cli import main
+from handeye.errors import InputError
+from handeye.geometry import rotation_distance, translation_distance
+from handeye.sim.arms import ARMS, ArmErrors, board_visible, render_arm_images, simulate_arm
+
+pytest.importorskip("cv2")
+
+BOARD = "chessboard:9x6:0.025"
+
+
+@pytest.fixture(scope="module")
+def rendered(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    """10 clean views of a UR5e (seed 1) with realistic link errors, their detections."""
+    from handeye.sim.images import ImageNoise
+    from handeye.vision import detect_board
+
+    d = simulate_arm("ur5e", 10, errors=ArmErrors.realistic(), rng=1, visible=board_visible(BOARD))
+    folder = tmp_path_factory.mktemp("arm-images")
+    rs = render_arm_images(folder, d, BOARD, rng=1, image_noise=ImageNoise.none())
+    io.write_joints(folder / "joints.csv", ARMS["ur5e"].chain().joint_names, d.joint_readings)
+    return rs, detect_board(folder, BOARD, workers=1)
+
+
+@pytest.fixture(scope="module")
+def results(rendered: Any) -> dict[str, Any]:
+    """The calibration without joints and with them (``robot_model="auto"``)."""
+    from handeye.vision import calibrate_from_images
+
+    rs, dets = rendered
+    G = rs.data.T_base_gripper
+    chain = ARMS["ur5e"].chain()
+    return {
+        "none": calibrate_from_images(G, dets, BOARD),
+        "auto": calibrate_from_images(
+            G, dets, BOARD, joints=rs.data.joint_readings, kinematics=chain
+        ),
+    }
+
+
+def errors(X: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
+    """(mm, deg) of X from the truth."""
+    mm = 1e3 * float(translation_distance(X, truth))
+    return mm, float(np.degrees(rotation_distance(X[:3, :3], truth[:3, :3])))
+
+
+def test_the_result_carries_the_robot_model(results: dict[str, Any]) -> None:
+    cal = results["auto"]
+    record = cal.robot_model
+    assert record is not None and record.mode == "auto"
+    assert record.chosen.startswith("links") and record.n == 10
+    assert len(record.link_errors) == len(ARMS["ur5e"].chain().joint_names) - 1
+    d = cal.to_dict()
+    assert d["robot_model"]["chosen"] == record.chosen  # top level, as for pose results
+    assert "robot_model" not in results["none"].to_dict()
+    # the robot poses of the result are the corrected flange poses, and the images' records
+    # hold them: the corners through the chain from them are the result's figure
+    G = cal.T_base_gripper
+    assert not np.allclose(G, results["none"].T_base_gripper, atol=1e-6)
+    used = [r.T_base_gripper for r in cal.images if r.used]
+    np.testing.assert_array_equal(np.stack(used), G)
+    # the corrected poses fit the corners: far below the poses as reported (the test can fail)
+    assert cal.reprojection_rms_px < 0.5 * results["none"].reprojection_rms_px
+
+
+def test_poses_forced_is_bit_for_bit_the_result_without_joints(rendered, results) -> None:
+    from handeye.vision import calibrate_from_images
+
+    rs, dets = rendered
+    chain = ARMS["ur5e"].chain()
+    q = rs.data.joint_readings
+    forced = calibrate_from_images(
+        rs.data.T_base_gripper, dets, BOARD, joints=q, kinematics=chain, robot_model="poses"
+    )
+    plain = results["none"]
+    assert forced.robot_model is not None and forced.robot_model.chosen == "poses"
+    np.testing.assert_array_equal(forced.X, plain.X)
+    np.testing.assert_array_equal(forced.Y, plain.Y)
+    np.testing.assert_array_equal(forced.covariance_X, plain.covariance_X)
+    assert forced.reprojection_rms_px == plain.reprojection_rms_px
+    a, b = forced.to_dict(), plain.to_dict()
+    assert a.pop("robot_model")["mode"] == "poses"
+    assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+
+
+def test_the_link_model_moves_X_toward_the_effective_truth(rendered, results) -> None:
+    """The part of the arm's error no data separates from X stays in X (``effective_X``); the
+    rest, the link errors, the link model removes: X moves toward ``R X``."""
+    rs, _ = rendered
+    before = errors(results["none"].X, rs.effective_X)
+    after = errors(results["auto"].X, rs.effective_X)
+    assert after[0] < 0.5 * before[0], (before, after)
+    assert after[1] < 0.75 * before[1], (before, after)
+    assert after[0] < 0.4  # mm: the camera is nearly exact
+
+
+def test_bad_joints_fail_at_the_door(rendered) -> None:
+    from handeye.vision import calibrate_from_images
+
+    rs, dets = rendered
+    chain = ARMS["ur5e"].chain()
+    G, q = rs.data.T_base_gripper, rs.data.joint_readings
+
+    def run(**kw: Any) -> None:
+        calibrate_from_images(G, dets, BOARD, **kw)
+
+    with pytest.raises(InputError, match="joints= and kinematics= go together"):
+        run(joints=q)
+    with pytest.raises(InputError, match=r"joints must be \(10, 6\).*got shape \(9, 6\)"):
+        run(joints=q[:9], kinematics=chain)
+    bad = q.copy()
+    bad[3, 2] = np.nan
+    with pytest.raises(InputError, match=r"^joints: pose 3, joint_3 is nan \(robot pose k"):
+        run(joints=bad, kinematics=chain)
+    with pytest.raises(InputError, match=r"^joints: pose 0: .*pair with image k\)$"):
+        run(joints=np.degrees(q), kinematics=chain)
+    moved = q.copy()
+    moved[4, 0] += 0.01  # 0.57 deg on the base joint of image 4
+    with pytest.raises(InputError, match=r"joints: pose 4: the forward kinematics"):
+        run(joints=moved, kinematics=chain)
+    with pytest.raises(InputError, match="needs method='auto'"):
+        run(joints=q, kinematics=chain, method="tsai")
+    with pytest.raises(InputError, match="unknown robot_model"):
+        run(joints=q, kinematics=chain, robot_model="link")
+
+
+def test_cli_images_with_joints_end_to_end(rendered, results, tmp_path: Path, capsys) -> None:
+    rs, _ = rendered
+    folder = rs.folder
+    out = tmp_path / "result.json"
+    argv = ["calibrate", "--robot", str(rs.robot_path), "--images", str(folder)]
+    argv += ["--board", BOARD, "--joints", str(folder / "joints.csv"), "--arm", "ur5e"]
+    assert main([*argv, "--no-cache", "--quiet", "-o", str(out)]) == 0, capsys.readouterr().err
+    d = json.loads(out.read_text())
+    expected = results["auto"]
+    assert d["robot_model"]["chosen"] == expected.robot_model.chosen
+    assert d["inputs"]["kinematics"] == ARMS["ur5e"].chain().name
+    np.testing.assert_allclose(d["X"]["matrix"], expected.X, atol=1e-9)
+    # a reading off its pose is named by its file line and image
+    lines = (folder / "joints.csv").read_text().splitlines(keepends=True)
+    values = lines[3].rstrip("\n").split(",")
+    values[0] = repr(float(values[0]) + 0.01)
+    lines[3] = ",".join(values) + "\n"
+    bad = tmp_path / "joints.csv"
+    bad.write_text("".join(lines))
+    argv[argv.index(str(folder / "joints.csv"))] = str(bad)
+    assert main([*argv, "--no-cache", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "(image 2; joints:" in err, err
