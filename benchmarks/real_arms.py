@@ -40,10 +40,11 @@ R``, so eye-in-hand ``FK_inner (R X) C = L^-1 Y``), and X_eff is the X to use wi
 
 ``--images``: rendered image sets instead (a 9x6 chessboard of 25 mm squares through
 ``handeye.sim.images``'s camera and degradations; views that show the whole board), ours
-``handeye.vision.calibrate_from_images`` (:data:`IMAGE_VARIANTS`: the defaults, and
-``robot_noise="auto"``; more with ``--variant``) against OpenCV's pipeline (``calibrateCamera`` on
-the same detections, ``solvePnP``, the methods above), by the functions of
-``benchmarks/rendered_sets.py``; 12 images a set and fewer sets (default 30).
+``handeye.vision.calibrate_from_images`` (:data:`IMAGE_VARIANTS`: the defaults, and with the
+joint readings and the arm's chain, ``robot_model="auto"``; more with ``--variant``) against
+OpenCV's pipeline (``calibrateCamera`` on the same detections, ``solvePnP``, the methods
+above), by the functions of ``benchmarks/rendered_sets.py``; 12 images a set and fewer sets
+(default 30).
 
 Run: ``python benchmarks/real_arms.py [--sets 200] [--arms ...] [--setups ...] [--poses 10 20 40]
 [--levels realistic] [--variant NAME=JSON] [--truth physical effective] [--processes 1]
@@ -121,9 +122,11 @@ LEVELS: dict[str, Level] = {
 #: handeye's variants: a name and the keywords passed to ``handeye.calibrate``.
 VARIANTS: dict[str, dict[str, Any]] = {"auto": {}}
 #: ``--images``: the variants of ``handeye.vision.calibrate_from_images`` (keywords).
+#: A variant that sets ``robot_model`` is given the set's joint readings and the arm's chain
+#: (``joints=``, ``kinematics=``: the robot's link model, :mod:`handeye.robot_model`).
 IMAGE_VARIANTS: dict[str, dict[str, Any]] = {
     "images, defaults": {},
-    'images, robot_noise="auto"': {"robot_noise": "auto"},
+    "images, joints": {"robot_model": "auto"},
 }
 IMAGE_BOARD = "chessboard:9x6:0.025"
 
@@ -321,10 +324,14 @@ def render_set(task: tuple[str, str, int, str, int, dict[str, dict[str, Any]]]) 
         estimates[f"OpenCV {name}"] = X
     cover: dict[str, dict[str, Any]] = {}
     cover_eff: dict[str, dict[str, Any]] = {}
+    chain = ARMS[arm].chain()
     for name, options in variants.items():
+        robot = {"joints": d.joint_readings, "kinematics": chain}
+        if "robot_model" not in options:
+            robot = {}
         try:
             ours = calibrate_from_images(
-                d.T_base_gripper, dets, IMAGE_BOARD, setup=setup, **options
+                d.T_base_gripper, dets, IMAGE_BOARD, setup=setup, **options, **robot
             )
         except handeye.HandEyeError:
             estimates[name], cover[name], cover_eff[name] = None, {"failed": True}, {"failed": True}
