@@ -152,6 +152,12 @@ def test_cli_images_with_joints_end_to_end(rendered, results, tmp_path: Path, ca
     assert d["robot_model"]["chosen"] == expected.robot_model.chosen
     assert d["inputs"]["kinematics"] == ARMS["ur5e"].chain().name
     np.testing.assert_allclose(d["X"]["matrix"], expected.X, atol=1e-9)
+    # the joints alone: the robot poses are their forward kinematics (the reported ones here)
+    alone = [a for a in argv if a not in ("--robot", str(rs.robot_path))]
+    assert main([*alone, "--no-cache", "--quiet", "-o", str(out)]) == 0, capsys.readouterr().err
+    d = json.loads(out.read_text())
+    assert d["robot_model"]["chosen"] == expected.robot_model.chosen
+    np.testing.assert_allclose(d["X"]["matrix"], expected.X, atol=1e-6)
     # a reading off its pose is named by its file line and image
     lines = (folder / "joints.csv").read_text().splitlines(keepends=True)
     values = lines[3].rstrip("\n").split(",")

@@ -343,8 +343,8 @@ def run_images(args: argparse.Namespace, exports: Any, noise: Any, frames: Any) 
 
     if not (args.images and args.board and (args.robot or args.joints)):
         raise InputError(
-            "calibration from images needs --robot FILE (or --joints FILE with the kinematics), "
-            "--images DIR and --board SPEC"
+            "calibration from images needs --robot FILE, --images DIR and --board SPEC (or, for "
+            "--robot, --joints FILE with the kinematics)"
         )
     if args.camera or args.bag:
         raise InputError("give camera poses (--camera or --bag) or --images, not both")
