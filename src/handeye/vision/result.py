@@ -261,7 +261,9 @@ class ImageCalibration:
     those of the used images, in order; ``covariance_X``/``covariance_Y`` are the refinement's
     (with the robot fixed they count the corners' error alone); its records (doctor, screening,
     noise, fit...) are the pose-based start's. The Calibration's attributes read through
-    (``cal.X``, ``cal.setup``, ...).
+    (``cal.X``, ``cal.setup``, ...). With joint readings and the link model chosen
+    (:attr:`robot_model`), the robot poses (of the Calibration and of the image records) are
+    the corrected flange poses the refinement on the corners took.
 
     Attributes
     ----------
