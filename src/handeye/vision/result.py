@@ -35,7 +35,7 @@ from handeye.estimation.model import check_loss
 from handeye.estimation.reprojection import Corners, ReprojectionFit, chain_reprojection, scaled
 from handeye.geometry.camera import project
 from handeye.motions import Setup
-from handeye.records import CornerRefinement, Refinement, jsonable
+from handeye.records import CornerRefinement, Refinement, RobotModel, jsonable
 from handeye.result import Calibration, Frames
 from handeye.vision.boards import parse_board
 from handeye.vision.intrinsics import Intrinsics
@@ -261,7 +261,9 @@ class ImageCalibration:
     those of the used images, in order; ``covariance_X``/``covariance_Y`` are the refinement's
     (with the robot fixed they count the corners' error alone); its records (doctor, screening,
     noise, fit...) are the pose-based start's. The Calibration's attributes read through
-    (``cal.X``, ``cal.setup``, ...).
+    (``cal.X``, ``cal.setup``, ...). With joint readings and the link model chosen
+    (:attr:`robot_model`), the robot poses (of the Calibration and of the image records) are
+    the corrected flange poses the refinement on the corners took.
 
     Attributes
     ----------
@@ -349,6 +351,14 @@ class ImageCalibration:
     @property
     def T_cam_target(self) -> Array | None:
         return self.calibration.T_cam_target
+
+    @property
+    def robot_model(self) -> RobotModel | None:
+        """The robot's error model chosen from the joint readings on the pose-based start
+        (:mod:`handeye.robot_model`), None without joints; with the link model chosen, the
+        robot poses of the result are the corrected flange poses, the link errors held at
+        their pose-level estimate in the refinement on the corners."""
+        return self.calibration.robot_model
 
     @property
     def final_fit(self) -> Refinement | None:
