@@ -19,6 +19,7 @@ in the flange frame (or the base frame) stays in X (Y): no data can tell it from
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
@@ -43,6 +44,7 @@ __all__ = [
     "CONSISTENCY_DEG",
     "CONSISTENCY_MM",
     "ROBOT_MODELS",
+    "check_forward_kinematics",
     "check_kinematics",
     "check_robot_model",
     "with_robot_model",
@@ -83,19 +85,31 @@ def check_kinematics(
     if not isinstance(kinematics, Chain):
         raise InputError(f"kinematics must be a handeye.Chain; got {type(kinematics).__name__}")
     q = kinematics.check_joints(joints, len(T_base_gripper))
-    G = kinematics.forward(q)
+    check_forward_kinematics(kinematics, q, T_base_gripper)
+    return q
+
+
+def check_forward_kinematics(
+    chain: Chain,
+    joints: Array,
+    T_base_gripper: Array,
+    where: Callable[[int], str] = "pose {}".format,
+    hint: str = "the wrong base or tip link, the joints in another order, or in degrees?",
+) -> None:
+    """InputError naming the first pose (``where(i)``) at which the chain's forward kinematics
+    of the readings is more than :data:`CONSISTENCY_DEG` / :data:`CONSISTENCY_MM` from the
+    reported robot pose, with the likely causes (``hint``)."""
+    G = chain.forward(joints)
     deg = np.degrees(rotation_distance(G[:, :3, :3], T_base_gripper[:, :3, :3]))
     mm = 1e3 * translation_distance(G, T_base_gripper)
     bad = np.flatnonzero((deg > CONSISTENCY_DEG) | (mm > CONSISTENCY_MM))
     if len(bad):
         i = int(bad[0])
         raise InputError(
-            f"pose {i}: the forward kinematics of {kinematics.name} at its joint readings is "
+            f"{where(i)}: the forward kinematics of {chain.name} at its joint readings is "
             f"{mm[i]:.3g} mm / {deg[i]:.3g} deg from the robot pose ({len(bad)} of {len(G)} "
-            f"poses beyond {CONSISTENCY_MM:g} mm / {CONSISTENCY_DEG:g} deg): the wrong base or "
-            "tip link, the joints in another order, or in degrees?"
+            f"poses beyond {CONSISTENCY_MM:g} mm / {CONSISTENCY_DEG:g} deg): {hint}"
         )
-    return q
 
 
 def _link_errors(chain: Chain, fit: LinkFit) -> tuple[dict[str, Any], ...]:

@@ -249,21 +249,16 @@ def check_joint_poses(
     InputError
         Naming the pose, the distance and the likely causes.
     """
-    from handeye.geometry import rotation_distance, translation_distance
-    from handeye.robot_model import CONSISTENCY_DEG, CONSISTENCY_MM
+    from handeye.robot_model import check_forward_kinematics
 
-    G = kinematics.forward(joints)
-    deg = np.degrees(rotation_distance(G[:, :3, :3], T_base_gripper[:, :3, :3]))
-    mm = 1e3 * translation_distance(G, T_base_gripper)
-    bad = np.flatnonzero((deg > CONSISTENCY_DEG) | (mm > CONSISTENCY_MM))
-    if len(bad):
-        i = int(bad[0])
-        raise InputError(
-            f"{where(i)}: the forward kinematics of {kinematics.name} at its joint readings is "
-            f"{mm[i]:.3g} mm / {deg[i]:.3g} deg from the robot pose ({len(bad)} of {len(G)} "
-            f"poses beyond {CONSISTENCY_MM:g} mm / {CONSISTENCY_DEG:g} deg): the wrong base or "
-            "tip link (--base, --tip), the joints in another order, or in degrees (--joint-units)?"
-        )
+    check_forward_kinematics(
+        kinematics,
+        joints,
+        T_base_gripper,
+        where,
+        "the wrong base or tip link (--base, --tip), the joints in another order, or in "
+        "degrees (--joint-units)?",
+    )
 
 
 def read_inputs(args: argparse.Namespace, kinematics: Any = None) -> Inputs:
