@@ -564,17 +564,22 @@ def _bounded_int(source: str) -> Callable[[str], int]:
 
 def _read_yaml(text: str, source: str) -> tuple[_Table, _Layout]:
     """YAML by the safe loader, with duplicate keys an error."""
+    return _table_from_document(strict_yaml(text, source, "a pose file"), source)
+
+
+def strict_yaml(text: str, source: str, what: str) -> Any:
+    """YAML by the safe loader, a key given twice an error; InputError naming ``source`` and the
+    line, and for nesting deeper than Python goes (``what`` names the document)."""
     yaml = require_yaml(f"reading {source}")
     try:
-        document = yaml.load(text, Loader=_strict_yaml_loader(yaml, source))
+        return yaml.load(text, Loader=_strict_yaml_loader(yaml, source))
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" line {mark.line + 1}" if mark is not None else ""
         problem = getattr(exc, "problem", None) or str(exc)
         raise InputError(f"{source}{where}: not valid YAML: {problem}") from None
     except RecursionError:
-        raise InputError(f"{source}: not a pose file: nested too deeply") from None
-    return _table_from_document(document, source)
+        raise InputError(f"{source}: not {what}: nested too deeply") from None
 
 
 def _strict_yaml_loader(yaml: Any, source: str) -> Any:

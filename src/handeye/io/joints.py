@@ -40,9 +40,8 @@ from handeye.io.formats import (
     _parse,
     _read_text,
     _split,
-    _strict_yaml_loader,
-    require_yaml,
     strict_json,
+    strict_yaml,
 )
 
 __all__ = [
@@ -291,14 +290,7 @@ def _read_document(text: str, source: str, fmt: str, names: tuple[str, ...] | No
     if fmt == "json":
         document = strict_json(text, source, "a joint file")
     else:
-        yaml = require_yaml(f"reading {source}")
-        try:
-            document = yaml.load(text, Loader=_strict_yaml_loader(yaml, source))
-        except yaml.YAMLError as exc:
-            mark = getattr(exc, "problem_mark", None)
-            where = f" line {mark.line + 1}" if mark is not None else ""
-            problem = getattr(exc, "problem", None) or str(exc)
-            raise InputError(f"{source}{where}: not valid YAML: {problem}") from None
+        document = strict_yaml(text, source, "a joint file")
     poses = document.get("poses") if isinstance(document, dict) else document
     if not isinstance(poses, list):
         raise InputError(
