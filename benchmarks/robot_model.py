@@ -156,10 +156,10 @@ def main() -> int:
     p.add_argument("--setups", nargs="+", default=list(SETUPS), choices=list(SETUPS))
     p.add_argument("--levels", default="realistic", choices=list(LEVELS))
     p.add_argument("--processes", type=int, default=2)
-    p.add_argument("--smoke", action="store_true", help="two sets of one configuration")
+    p.add_argument("--smoke", action="store_true", help="one set of one arm, both setups")
     args = p.parse_args()
     if args.smoke:
-        args.sets, args.poses, args.arms, args.setups = 2, [10], args.arms[:1], SETUPS
+        args.sets, args.poses, args.arms, args.setups = 1, [10], args.arms[:1], SETUPS
     configs = [(a, s, n) for a in args.arms for s in args.setups for n in args.poses]
     tasks = [(a, s, n, args.levels, seed) for a, s, n in configs for seed in range(args.sets)]
     start = time.perf_counter()

@@ -3,7 +3,15 @@
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
+
+# One BLAS thread, set before numpy is first imported: the suite's matrices are small (6 to 50
+# rows), where OpenBLAS's threads cost more than they give on 2 cores (the suite: 179 s against
+# 196 s with its default of one thread per core). A value already set is kept.
+if "numpy" not in sys.modules:
+    for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(_var, "1")
 
 import pytest
 

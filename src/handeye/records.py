@@ -21,6 +21,7 @@ from handeye.estimation.model import Loss, NoiseModel
 from handeye.estimation.uncertainty import (
     adequacy_bound,
     adequacy_statistic,
+    floored_jackknife,
     jackknife_covariance,
 )
 from handeye.motions import Pairing
@@ -256,20 +257,33 @@ class Uncertainty:
 
     @classmethod
     def over_poses(
-        cls, information: Array, covariance: Array, leave_one_out: Array, deficiency: int = 0
+        cls,
+        information: Array,
+        covariance: Array,
+        leave_one_out: Array,
+        deficiency: int = 0,
+        *,
+        floored: str | None = None,
     ) -> Uncertainty:
         """The test over the poses of a fit of (X, Y): its information and covariance (12, 12)
         and its one-step leave-one-pose-out steps (n, 12); the linearised covariance while the
-        model is adequate, else the jackknife over the poses."""
+        model is adequate, else the jackknife over the poses. With ``floored`` (the reason, for
+        the note), the jackknife floored at the linearised covariance whatever the test
+        (:func:`~handeye.estimation.uncertainty.floored_jackknife`)."""
         n = len(leave_one_out)
         C_J = jackknife_covariance(leave_one_out)
         statistic, _ = adequacy_statistic(information, C_J, n_fixed=deficiency)
         bound = adequacy_bound(n)
+        if floored:
+            C_J = floored_jackknife(covariance, C_J)
         lin = undetermined_covariance(covariance, deficiency)
         jack = undetermined_covariance(C_J, deficiency)
         adequate = statistic <= bound
         note = (
-            None
+            f"the reported 1-sigma is the jackknife over the poses floored at the linearised "
+            f"covariance: {floored}"
+            if floored
+            else None
             if adequate
             else (
                 f"the poses scatter {statistic:.1f} times more than the noise model predicts "
@@ -278,7 +292,7 @@ class Uncertainty:
             )
         )
         return cls(
-            kind="linearised" if adequate else "jackknife",
+            kind="linearised" if adequate and not floored else "jackknife",
             over="poses",
             n=n,
             statistic=statistic,

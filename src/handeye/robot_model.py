@@ -35,7 +35,7 @@ from handeye.estimation.kinematics import (
     RobotModelChoice,
     choose_robot_model,
 )
-from handeye.estimation.uncertainty import jackknife_covariance
+from handeye.estimation.uncertainty import floored_jackknife, jackknife_covariance
 from handeye.geometry import rotation_distance, rotvec_from_matrix, translation_distance
 from handeye.records import Refinement, RobotModel, Uncertainty
 from handeye.result import Calibration
@@ -59,6 +59,16 @@ ROBOT_MODELS = ("auto", "poses", "links")
 #: How far the chain's forward kinematics of the joint readings may be from the reported robot
 #: pose (a file's rounding; beyond it the chain, its tip or the joints' order or units are wrong).
 CONSISTENCY_DEG, CONSISTENCY_MM = 0.1, 1.0
+
+
+#: Why the link model's 1-sigma are the jackknife over the poses floored at the linearised
+#: covariance (benchmarks.md, "The robot's link model"): its prior describes a real arm's errors
+#: only roughly, and the linearised covariance alone held the effective truth in 87% of 100 iiwa
+#: 14 eye-in-hand sets of 20 poses, the floored jackknife in 95%.
+FLOORED = (
+    "the link model's prior describes the arm's errors only roughly, and the poses' scatter "
+    "shows what it misses"
+)
 
 
 def check_robot_model(mode: str) -> str:
@@ -199,8 +209,10 @@ def with_robot_model(
     if chosen == "poses":
         return replace(cal, robot_model=record)
     fit = choice.fits[chosen]
-    uncertainty = Uncertainty.over_poses(fit.information, fit.covariance, fit.leave_one_out)
-    covariance = fit.covariance if uncertainty.adequate else jackknife_covariance(fit.leave_one_out)
+    uncertainty = Uncertainty.over_poses(
+        fit.information, fit.covariance, fit.leave_one_out, floored=FLOORED
+    )
+    covariance = floored_jackknife(fit.covariance, jackknife_covariance(fit.leave_one_out))
     G = chain.forward(joints, fit.errors)
     loss = cal.refinement.loss if cal.refinement is not None else "none"
     message = "converged" if fit.converged else "the link model's fit did not converge"

@@ -43,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from handeye.estimation.engine import NULL_RTOL, State, jackknife_covariance
+from handeye.estimation.engine import State, jackknife_covariance
 from handeye.estimation.model import Loss
 from handeye.estimation.reprojection import (
     Corners,
@@ -53,7 +53,7 @@ from handeye.estimation.reprojection import (
     pose_reprojection,
     refine_reprojection,
 )
-from handeye.estimation.uncertainty import adequacy_statistic
+from handeye.estimation.uncertainty import adequacy_statistic, floored_jackknife
 from handeye.geometry.se3 import tangent_difference
 from handeye.records import Uncertainty
 from handeye.vision.result import CornerAdequacy, ModelChoice
@@ -521,24 +521,3 @@ def image_uncertainty(
         note=note,
     )
     return record, fit.covariance if adequate else C_F
-
-
-def floored_jackknife(C_L: Array, C_J: Array) -> Array:
-    r"""The jackknife covariance ``C_J`` floored at the linearised one ``C_L``: in the basis
-    where ``C_L`` is the identity, ``C_J``'s eigenvalues below 1 raised to 1,
-    ``C = L max(I, L^-1 C_J L^-T) L^T`` (``C_L = L L^T``). The jackknife of few images is
-    noisy and, in some directions, below what the pixel noise alone allows; floored, it widens
-    the intervals where the images scatter more than the model predicts and nowhere narrows
-    them. Both are first scaled by ``C_L``'s standard deviations, so that parameters of other
-    units (radians, metres, pixels) do not pass for a null direction of ``C_L``."""
-    d = np.sqrt(np.clip(np.diag(C_L), 0.0, None))
-    d = np.where(d > 0, d, 1.0)
-    s_L = (C_L + C_L.T) / 2 / np.outer(d, d)
-    s_J = (C_J + C_J.T) / 2 / np.outer(d, d)
-    w, V = np.linalg.eigh(s_L)
-    keep = w > NULL_RTOL * max(float(w[-1]), 1e-300)
-    L = V[:, keep] * np.sqrt(w[keep])  # s_L = L L^T on its support
-    Linv = (V[:, keep] / np.sqrt(w[keep])).T
-    m, U = np.linalg.eigh(Linv @ s_J @ Linv.T)
-    B = L @ U
-    return np.asarray((B * np.maximum(m, 1.0)) @ B.T * np.outer(d, d), dtype=np.float64)
