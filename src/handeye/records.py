@@ -410,7 +410,8 @@ class RobotModel:
     residuals of each pose predicted without it, its difference to ``"poses"`` and the standard
     error of that difference) and the camera levels its fit estimated; ``link_errors`` the
     chosen fit's error of each inner link (rotation vector, degrees; translation, mm), empty
-    for ``"poses"``."""
+    for ``"poses"``, and ``errors`` the same as transforms ``E_i`` (n - 1, 4, 4) (not in the
+    JSON; None for ``"poses"``)."""
 
     chain: str
     joint_names: tuple[str, ...]
@@ -420,6 +421,7 @@ class RobotModel:
     n: int
     candidates: tuple[Mapping[str, Any], ...]
     link_errors: tuple[Mapping[str, Any], ...] = ()
+    errors: Array | None = field(default=None, repr=False)
 
     def summary(self) -> str:
         """One line: the model chosen (with the prior's size for the link model) and why."""

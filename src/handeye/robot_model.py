@@ -178,6 +178,7 @@ def _record(chain: Chain, choice: RobotModelChoice, mode: str, chosen: str, why:
         n=len(choice.fits["poses"].held_out),
         candidates=tuple(candidates),
         link_errors=_link_errors(chain, choice.fits[chosen]),
+        errors=choice.fits[chosen].errors,
     )
 
 

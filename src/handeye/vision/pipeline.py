@@ -86,10 +86,9 @@ from handeye.estimation.reprojection import (
     refine_reprojection,
     scaled,
 )
-from handeye.geometry import matrix_from_rotvec
 from handeye.motions import Pairing
 from handeye.poses import Poses, check_setup
-from handeye.records import RobotModel, ScaleEstimate, Uncertainty
+from handeye.records import ScaleEstimate, Uncertainty
 from handeye.result import Calibration, Frames
 from handeye.robot_model import check_kinematics, check_robot_model, with_robot_model
 from handeye.validation import check_transforms
@@ -531,19 +530,9 @@ def _link_model(
         ), G_all
     linked = with_robot_model(start, q_all[kept], chain, mode)
     record = linked.robot_model
-    if record is None or record.chosen == "poses":
+    if record is None or record.errors is None:
         return linked, G_all
-    return linked, chain.forward(q_all, _link_error_matrices(record))
-
-
-def _link_error_matrices(record: RobotModel) -> Array:
-    """The inner link errors ``E_i`` (dof - 1, 4, 4) of a :class:`~handeye.records.RobotModel`
-    (its ``rotation_deg`` rotation vectors and ``translation_mm``)."""
-    errors = record.link_errors
-    E = np.broadcast_to(np.eye(4), (len(errors), 4, 4)).copy()
-    E[:, :3, :3] = matrix_from_rotvec(np.radians([e["rotation_deg"] for e in errors]))
-    E[:, :3, 3] = 1e-3 * np.array([e["translation_mm"] for e in errors])
-    return E
+    return linked, chain.forward(q_all, record.errors)
 
 
 def _calibration(
