@@ -233,20 +233,26 @@ def opencv_all(G: np.ndarray, C: np.ndarray, setup: str) -> dict[str, np.ndarray
     return out
 
 
-def run_set(task: tuple[str, str, int, str, int, dict[str, dict[str, Any]]]) -> dict[str, Any]:
-    """One seeded set of a configuration: every method's X errors, handeye's coverage flags."""
-    arm, setup, n, level_name, seed, variants = task
+def simulate_set(arm: str, setup: str, n: int, level_name: str, seed: int, *salt: int) -> Any:
+    """The seeded pose set ``seed`` of a configuration at the error level ``level_name`` (the
+    generator seeded by the configuration, the seed and ``salt``)."""
     level = LEVELS[level_name]
     key = [list(ARMS).index(arm), SETUPS.index(setup), n, list(LEVELS).index(level_name), seed]
-    d = simulate_arm(
+    return simulate_arm(
         arm,
         n,
         setup=setup,
         errors=level.arm,
         camera_rotation_deg=level.camera_rotation_deg,
         camera_translation_mm=level.camera_translation_mm,
-        rng=np.random.default_rng(key),
+        rng=np.random.default_rng([*key, *salt]),
     )
+
+
+def run_set(task: tuple[str, str, int, str, int, dict[str, dict[str, Any]]]) -> dict[str, Any]:
+    """One seeded set of a configuration: every method's X errors, handeye's coverage flags."""
+    arm, setup, n, level_name, seed, variants = task
+    d = simulate_set(arm, setup, n, level_name, seed)
     estimates: dict[str, np.ndarray | None] = {}
     cover: dict[str, dict[str, Any]] = {}
     cover_eff: dict[str, dict[str, Any]] = {}

@@ -42,7 +42,7 @@ from typing import Any  # noqa: E402
 import numpy as np  # noqa: E402
 
 import handeye  # noqa: E402
-from handeye.sim.arms import ARMS, simulate_arm  # noqa: E402
+from handeye.sim.arms import ARMS  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from real_arms import (  # noqa: E402
@@ -53,6 +53,7 @@ from real_arms import (  # noqa: E402
     TARGET_ROTATION,
     TARGET_TRANSLATION,
     opencv_all,
+    simulate_set,
     tangent_error,
     x_errors,
 )
@@ -64,17 +65,7 @@ TRUTHS = ("physical", "effective")
 def run_set(task: tuple[str, str, int, str, int]) -> dict[str, Any]:
     """One set: the errors of every method against both truths, ours' coverage and choice."""
     arm, setup, n, level_name, seed = task
-    level = LEVELS[level_name]
-    key = [list(ARMS).index(arm), SETUPS.index(setup), n, list(LEVELS).index(level_name), seed, 7]
-    d = simulate_arm(
-        arm,
-        n,
-        setup=setup,
-        errors=level.arm,
-        camera_rotation_deg=level.camera_rotation_deg,
-        camera_translation_mm=level.camera_translation_mm,
-        rng=np.random.default_rng(key),
-    )
+    d = simulate_set(arm, setup, n, level_name, seed, 7)  # other sets than real_arms.py's
     truths = {"physical": d.X, "effective": d.effective_X}
     chain = ARMS[arm].chain()
     estimates: dict[str, np.ndarray] = {}
