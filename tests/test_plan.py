@@ -181,6 +181,7 @@ def test_the_benchmark_runs():
 
     out = run_benchmark("planning.py", "--smoke")
     assert "5 + 10 planned" in out and "Planner time for 10 poses" in out, out
+    assert "Against the EFFECTIVE truth X_eff = R X" in out, out
 
 
 def test_the_exchange_never_worsens_the_greedy_design(data):
