@@ -30,7 +30,7 @@ and the poses as reported by held-out prediction.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import cast
 
 import numpy as np
@@ -104,7 +104,7 @@ class Chain:
         (n + 1, 4, 4) the fixed transforms ``O_0 .. O_n``: base to the first joint's frame, joint
         ``i``'s frame (after its rotation) to joint ``i + 1``'s, the last joint's to the flange.
     axes:
-        (n, 3) unit joint axes, each in its joint's frame.
+        (n, 3) the joint axes, each in its joint's frame (made unit).
     joint_names:
         The joints, base to flange (``joint_1 ..`` when not named).
     name:
@@ -115,7 +115,6 @@ class Chain:
     axes: Array
     joint_names: tuple[str, ...] = ()
     name: str = "chain"
-    _unit_axes: Array = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         links = np.asarray(self.links, dtype=np.float64)
@@ -133,9 +132,8 @@ class Chain:
         if len(names) != n:
             raise InputError(f"a chain of {n} joints needs {n} joint names; got {len(names)}")
         object.__setattr__(self, "links", links)
-        object.__setattr__(self, "axes", axes)
+        object.__setattr__(self, "axes", axes / norms[:, None])
         object.__setattr__(self, "joint_names", names)
-        object.__setattr__(self, "_unit_axes", axes / norms[:, None])
 
     @property
     def dof(self) -> int:
@@ -221,7 +219,7 @@ class Chain:
         q = np.asarray(q, dtype=np.float64)
         n = self.dof
         rot = np.zeros((*q.shape, 4, 4))
-        rot[..., :3, :3] = matrix_from_rotvec(q[..., None] * self._unit_axes)
+        rot[..., :3, :3] = matrix_from_rotvec(q[..., None] * self.axes)
         rot[..., 3, 3] = 1.0
         links = self.links.copy()
         if errors is not None:
@@ -256,7 +254,7 @@ PRIOR_ROUNDS, PRIOR_TOLERANCE = 10, 0.02
 class LinkFit:
     """One fit of :class:`LinkProblem`: X, Y, the link errors ``E`` (n - 1, 4, 4) (None for
     the nominal chain), the camera noise levels it estimated (rad, m), the prior (None: links
-    held nominal), the flange poses of the fitted chain ``G`` (n, 4, 4), the covariance of
+    held nominal), the covariance of
     ``(X, Y)`` (12, 12) with the link errors marginalised, the one-step leave-one-pose-out
     steps of ``(X, Y)`` (n, 12) and the held-out squared errors ``held_out`` (n,) in the common
     metric of the choice."""
@@ -266,7 +264,6 @@ class LinkFit:
     errors: Array | None
     levels: tuple[float, float]
     prior: Prior | None
-    G: Array
     covariance: Array
     information: Array
     leave_one_out: Array
@@ -325,7 +322,7 @@ class LinkProblem:
         self.levels = np.array(levels, dtype=np.float64)
         self.prior = prior
         self.k = 0 if prior is None else chain.dof - 1
-        self.bases = np.array([_basis(a) for a in chain._unit_axes[1:]])
+        self.bases = np.array([_basis(a) for a in chain.axes[1:]])
         self.blocks: tuple[Block, ...] = tuple(SE3Block() for _ in range(2 + self.k))
         self.loss = RobustLoss()
 
@@ -337,7 +334,7 @@ class LinkProblem:
         g = 12 + 6 * self.k
         fixed = np.zeros((4, g))
         first = _adjoint(transform_inverse(self.chain.links[1]))
-        a1, an = self.chain._unit_axes[0], self.chain._unit_axes[-1]
+        a1, an = self.chain.axes[0], self.chain.axes[-1]
         fixed[0, 12:18] = first @ np.r_[a1, 0.0, 0.0, 0.0]
         fixed[1, 12:18] = first @ np.r_[0.0, 0.0, 0.0, a1]
         fixed[2, g - 6 : g - 3] = an
@@ -484,7 +481,6 @@ def fit_links(
         errors=E,
         levels=(float(problem.levels[0]), float(problem.levels[1])),
         prior=problem.prior,
-        G=chain.forward(joints, E),
         covariance=cov,
         information=np.asarray(np.linalg.pinv(cov, hermitian=True), dtype=np.float64),
         leave_one_out=steps[:, :12],
