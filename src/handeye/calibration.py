@@ -35,7 +35,6 @@ from handeye.estimation.likelihood import Fit, fit_maximum_likelihood
 from handeye.estimation.model import Loss, NoiseModel, check_loss
 from handeye.estimation.noise import NoiseEstimate, chain_mahalanobis, estimate_noise
 from handeye.estimation.robust import INLIER_SHARE, congruence_outliers, ransac
-from handeye.estimation.uncertainty import jackknife_covariance
 from handeye.geometry import average_transforms
 from handeye.motions import Pairing, PoseMotions
 from handeye.poses import Poses, check_setup
@@ -48,7 +47,6 @@ from handeye.records import (
     ScaleEstimate,
     Screening,
     Uncertainty,
-    undetermined_covariance,
 )
 from handeye.result import Calibration, Frames
 from handeye.robot_model import check_kinematics, check_robot_model, with_robot_model
@@ -573,12 +571,7 @@ def calibrate_auto(
     fit, inliers = fitted.fit, fitted.inliers
     deficiency = closed.observability.rank_deficiency
     uncertainty = _uncertainty(fit, deficiency)
-    covariance = undetermined_covariance(
-        fit.covariance
-        if uncertainty.kind == "linearised"
-        else jackknife_covariance(fit.leave_one_out),
-        deficiency,
-    )
+    covariance_X, covariance_Y = uncertainty.reported
     return Calibration(
         X=fit.X,
         Y=fit.Y,
@@ -590,8 +583,8 @@ def calibrate_auto(
         ),
         inliers=inliers,
         warnings=(*closed.warnings, *_fit_warnings(fitted, noise), *notes),
-        covariance_X=covariance[0:6, 0:6],
-        covariance_Y=covariance[6:12, 6:12],
+        covariance_X=covariance_X,
+        covariance_Y=covariance_Y,
         T_base_gripper=poses.T_base_gripper,
         T_cam_target=poses.T_cam_target,
         doctor=doctor,

@@ -255,6 +255,13 @@ class Uncertainty:
     def adequate(self) -> bool:
         return bool(self.statistic <= self.bound)
 
+    @property
+    def reported(self) -> tuple[Array | None, Array | None]:
+        """The covariances of X and Y of the ``kind`` reported (6, 6 each)."""
+        if self.kind == "linearised":
+            return self.linearised_X, self.linearised_Y
+        return self.jackknife_X, self.jackknife_Y
+
     @classmethod
     def over_poses(
         cls,
@@ -279,18 +286,18 @@ class Uncertainty:
         lin = undetermined_covariance(covariance, deficiency)
         jack = undetermined_covariance(C_J, deficiency)
         adequate = statistic <= bound
-        note = (
-            f"the reported 1-sigma is the jackknife over the poses floored at the linearised "
-            f"covariance: {floored}"
-            if floored
-            else None
-            if adequate
-            else (
+        note = None
+        if floored:
+            note = (
+                "the reported 1-sigma is the jackknife over the poses floored at the linearised "
+                f"covariance: {floored}"
+            )
+        elif not adequate:
+            note = (
                 f"the poses scatter {statistic:.1f} times more than the noise model predicts "
                 f"(bound {bound:.2f} at {n} poses): the reported 1-sigma is the jackknife over "
                 "the poses"
             )
-        )
         return cls(
             kind="linearised" if adequate and not floored else "jackknife",
             over="poses",

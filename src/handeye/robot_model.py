@@ -35,7 +35,6 @@ from handeye.estimation.kinematics import (
     RobotModelChoice,
     choose_robot_model,
 )
-from handeye.estimation.uncertainty import floored_jackknife, jackknife_covariance
 from handeye.geometry import rotation_distance, rotvec_from_matrix, translation_distance
 from handeye.records import Refinement, RobotModel, Uncertainty
 from handeye.result import Calibration
@@ -213,7 +212,6 @@ def with_robot_model(
     uncertainty = Uncertainty.over_poses(
         fit.information, fit.covariance, fit.leave_one_out, floored=FLOORED
     )
-    covariance = floored_jackknife(fit.covariance, jackknife_covariance(fit.leave_one_out))
     G = chain.forward(joints, fit.errors)
     loss = cal.refinement.loss if cal.refinement is not None else "none"
     message = "converged" if fit.converged else "the link model's fit did not converge"
@@ -221,8 +219,8 @@ def with_robot_model(
         cal,
         X=fit.X,
         Y=fit.Y,
-        covariance_X=covariance[0:6, 0:6],
-        covariance_Y=covariance[6:12, 6:12],
+        covariance_X=uncertainty.reported[0],
+        covariance_Y=uncertainty.reported[1],
         residuals=pose_residuals(G, cal.T_cam_target, fit.X, fit.Y, cal.setup, inl),
         T_base_gripper=G,
         refinement=Refinement(fit.iterations, fit.converged, message, fit.cost, loss),
