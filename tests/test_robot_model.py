@@ -222,6 +222,9 @@ def test_bad_joint_input_says_what_and_where() -> None:
         handeye.calibrate(G, C, joints=q, kinematics=chain, method="tsai")
     with pytest.raises(handeye.InputError, match="scale='fixed'"):
         handeye.calibrate(G, C, joints=q, kinematics=chain, scale="estimate")
+    stamps = {"robot_stamps": np.arange(10.0), "camera_stamps": np.arange(10.0)}
+    with pytest.raises(handeye.InputError, match="no time_offset or stamps"):
+        handeye.calibrate(G, C, joints=q, kinematics=chain, **stamps)
     with pytest.raises(handeye.InputError, match=r"handeye\.Chain"):
         handeye.calibrate(G, C, joints=q, kinematics="ur5e")  # type: ignore[arg-type]
 

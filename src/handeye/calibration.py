@@ -222,22 +222,21 @@ def calibrate(
     checked_loss = check_loss(loss)
     scale_mode = check_scale(scale)
     check_robot_model(robot_model)
-    q = None
-    if joints is not None or kinematics is not None:
-        if method != AUTO or scale_mode != "fixed" or time_offset is not None:
-            raise InputError(
-                "joints= (the robot's link model) needs method='auto', scale='fixed' and no "
-                "time_offset"
-            )
-        G = Poses.checked(T_base_gripper, T_cam_target, setup).T_base_gripper
-        q = check_kinematics(joints, kinematics, G)
+    streams = time_offset is not None or robot_stamps is not None or camera_stamps is not None
+    if (joints is not None or kinematics is not None) and (
+        method != AUTO or scale_mode != "fixed" or streams
+    ):
+        raise InputError(
+            "joints= (the robot's link model) needs method='auto', scale='fixed' and no "
+            "time_offset or stamps"
+        )
     if method != AUTO:
         solvers.get(method)
         if scale_mode != "fixed":
             raise InputError(
                 f"scale={scale!r} needs method='auto' (the closed forms take metric translations)"
             )
-    if time_offset is not None or robot_stamps is not None or camera_stamps is not None:
+    if streams:
         if scale_mode != "fixed":
             raise InputError(f"scale={scale!r} is not available with streams (time_offset=)")
         if robot_stamps is None or camera_stamps is None:
@@ -259,8 +258,10 @@ def calibrate(
             seed=seed,
         )
         return _judged(calibration, force)
+    poses = Poses.checked(T_base_gripper, T_cam_target, setup)
+    q = check_kinematics(joints, kinematics, poses.T_base_gripper)
     calibration = calibrate_poses(
-        Poses.checked(T_base_gripper, T_cam_target, setup),
+        poses,
         method=method,
         pairing=cast(Pairing, pairing),  # checked where the motions are paired
         frames=frames,
