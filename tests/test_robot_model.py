@@ -268,3 +268,13 @@ def test_compare_takes_the_link_models_own_covariance() -> None:
     C = transform_inverse(moved) @ d["C"][20:]  # the camera 6 mm along x of the gripper
     c = handeye.calibrate(d["G"][20:], C, **{**kw, "joints": d["q"][20:]})
     assert handeye.compare(a, c).moved
+
+
+@pytest.mark.parametrize("axis", [[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.3, -2.0, 0.5]])
+def test_rotation_with_z_is_a_rotation_about_the_axis(axis: list[float]) -> None:
+    from handeye.geometry import rotation_with_z
+
+    R = rotation_with_z(axis)
+    np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-15)
+    assert np.isclose(np.linalg.det(R), 1.0)
+    np.testing.assert_allclose(R[:, 2], np.array(axis) / np.linalg.norm(axis), atol=1e-15)

@@ -56,6 +56,7 @@ from handeye.estimation.engine import (
 from handeye.estimation.likelihood import chain_residual_model, inverse_left_jacobian
 from handeye.geometry import (
     matrix_from_rotvec,
+    rotation_with_z,
     rotvec_from_matrix,
     skew,
     transform_from,
@@ -275,10 +276,7 @@ class LinkFit:
 
 def _basis(axis: Array) -> Array:
     """(3, 3) an orthonormal basis whose first row is the unit ``axis``."""
-    helper = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    b1 = np.cross(axis, helper)
-    b1 /= np.linalg.norm(b1)
-    return np.stack([axis, b1, np.cross(axis, b1)])
+    return rotation_with_z(axis).T[[2, 0, 1]]
 
 
 def _adjoint(T: Array) -> Array:

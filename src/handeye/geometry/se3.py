@@ -26,6 +26,7 @@ __all__ = [
     "random_transform",
     "rotation_angle",
     "rotation_distance",
+    "rotation_with_z",
     "rotvec_from_matrix",
     "skew",
     "tangent_difference",
@@ -48,6 +49,17 @@ def transform_from(R: npt.ArrayLike, t: npt.ArrayLike) -> Array:
     T[..., :3, 3] = t
     T[..., 3, 3] = 1.0
     return T
+
+
+def rotation_with_z(axis: npt.ArrayLike) -> Array:
+    """A rotation (3, 3) whose z column is the unit ``axis`` (3,) (its x column across it, from
+    the world x axis, or y when ``axis`` is near x)."""
+    z = np.asarray(axis, dtype=np.float64)
+    z = z / np.linalg.norm(z)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    return np.stack([x, np.cross(z, x), z], axis=-1)
 
 
 def transform_inverse(T: npt.ArrayLike) -> Array:

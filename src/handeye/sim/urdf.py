@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 
 from handeye.errors import InputError
 from handeye.estimation.kinematics import Chain
-from handeye.geometry import matrix_from_rotvec
+from handeye.geometry import matrix_from_rotvec, rotation_with_z
 from handeye.sim.arms import Arm, inverse
 
 __all__ = ["UrdfArm", "load_urdf", "reachable"]
@@ -36,15 +36,6 @@ Array = NDArray[np.float64]
 
 #: The joint types a chain may hold: moving (revolute, continuous) and fixed.
 MOVING = ("revolute", "continuous")
-
-
-def _align_z(axis: Array) -> Array:
-    """A rotation (3, 3) whose z column is the unit ``axis``."""
-    z = axis / np.linalg.norm(axis)
-    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x = np.cross(helper, z)
-    x /= np.linalg.norm(x)
-    return np.stack([x, np.cross(z, x), z], axis=-1)
 
 
 @dataclass(frozen=True, eq=False)
@@ -91,7 +82,7 @@ class UrdfArm(Arm):
         for i in range(self.dof):  # a loop over the joints, not over poses
             at = T @ self.origins[i]
             frame = at.copy()
-            frame[..., :3, :3] = at[..., :3, :3] @ _align_z(self.axes[i])
+            frame[..., :3, :3] = at[..., :3, :3] @ rotation_with_z(self.axes[i])
             frames.append(frame)
             T = T @ A[..., i, :, :]
         return np.stack(frames, axis=-3), T @ self.flange
