@@ -62,8 +62,9 @@ CONSISTENCY_DEG, CONSISTENCY_MM = 0.1, 1.0
 
 #: Why the link model's 1-sigma are the jackknife over the poses floored at the linearised
 #: covariance (benchmarks.md, "The robot's link model"): its prior describes a real arm's errors
-#: only roughly, and the linearised covariance alone held the effective truth in 87% of 100 iiwa
-#: 14 eye-in-hand sets of 20 poses, the floored jackknife in 95%.
+#: only roughly; on the simulated arms (20 poses, 200 sets per configuration, the link model
+#: always) the linearised covariance alone held the effective truth in 85.5-91.0% of the sets,
+#: the floored jackknife in 92.5-97.0%.
 FLOORED = (
     "the link model's prior describes the arm's errors only roughly, and the poses' scatter "
     "shows what it misses"
