@@ -103,11 +103,12 @@ def trial(task: tuple) -> dict:
         cam = full.camera
         t = full.total
         out[label] = (
-            full.moved,
+            full.moved,  # the decision: X or Y alone, Bonferroni
+            t.p_value < LEVEL,  # the joint test of 12 components
             getattr(full, cam).p_value < LEVEL,
             diag.moved,
             t.statistic,
-            chi2.sf(t.statistic, t.dof) < LEVEL,  # the chi-square law alone (before)
+            chi2.sf(t.statistic, t.dof) < LEVEL,  # the chi-square law alone
             t.denominator_dof,
         )
     out["jackknife"] = a.uncertainty is not None and a.uncertainty.kind == "jackknife"
@@ -120,21 +121,79 @@ def table(results: dict, pairs: int) -> None:
           f"handeye.compare at the {LEVEL:.0%} level; {pairs} pairs of 20-pose calibrations "
           f"per row (binomial SE of a 5% rate: {se:.1%}).\n")  # fmt: skip
     print(
-        "| data | noise levels | false alarm: X and Y (12 dof) | false alarm: camera only "
-        "(6 dof) | false alarm: per-axis sigmas only | detected: X and Y | detected: camera "
-        "only | detected: per-axis sigmas only | mean chi2 (12 expected) | false alarm: "
-        "chi-square law alone (12 dof) | median denominator dof m |"
+        "| data | noise levels | false alarm: moved (X or Y alone, Bonferroni) | false alarm: "
+        "X and Y jointly (12 dof) | false alarm: camera alone (6 dof) | false alarm: per-axis "
+        "sigmas only | detected: moved | detected: X and Y jointly | detected: camera alone | "
+        "detected: per-axis sigmas only | mean joint chi2 (12 expected) | false alarm: joint, "
+        "chi-square law alone | median denominator dof m |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for (regime, given), rows in results.items():
-        null = np.array([r["null"][:3] for r in rows], dtype=float)
-        moved = np.array([r["moved"][:3] for r in rows], dtype=float)
-        chi2 = np.mean([r["null"][3] for r in rows])
-        before = np.mean([r["null"][4] for r in rows])
-        m = np.median([r["null"][5] for r in rows])
+        null = np.array([r["null"][:4] for r in rows], dtype=float)
+        moved = np.array([r["moved"][:4] for r in rows], dtype=float)
+        chi2 = np.mean([r["null"][4] for r in rows])
+        before = np.mean([r["null"][5] for r in rows])
+        m = np.median([r["null"][6] for r in rows])
         cells = [f"{v:.1%}" for v in (*null.mean(0), *moved.mean(0))]
         print(f"| {regime} | {'given' if given else 'estimated'} | " + " | ".join(cells)
               + f" | {chi2:.2f} | {before:.1%} | {m:.0f} |")  # fmt: skip
+
+
+def oracle(regime: str, seed: int, n: int) -> tuple[float, ...]:
+    """The power of each test at the Cramér-Rao bound (both covariances known exactly) for this
+    pair's move: the ceiling of any estimate of them. Neyman-Pearson knowing the move's direction,
+    the joint chi-square (12 dof), the camera's block alone (6 dof), the camera's "only it
+    changed" (6 dof), and the decision (either, Bonferroni: by Monte Carlo)."""
+    from scipy.stats import chi2, ncx2, norm
+
+    from handeye.estimation.likelihood import cramer_rao_bound
+    from handeye.geometry import tangent_difference
+
+    setup, X, Y, _, G_true, _, noise = pair_data(regime, seed, n)
+    if setup == "eye-in-hand":
+        C0 = transform_inverse(X) @ transform_inverse(G_true) @ Y
+    else:
+        C0 = transform_inverse(Y) @ G_true @ X
+    kw = {"setup": setup, "noise": noise.model()}
+    S = sum(cramer_rao_bound(G_true[h], C0[h], X, Y, **kw) for h in (slice(n), slice(n, None)))
+    gen = np.random.default_rng(10_000 + seed)  # the same move as trial()'s
+    axis, direction = gen.standard_normal(3), gen.standard_normal(3)
+    delta = transform_from(
+        matrix_from_rotvec(np.radians(0.1) * axis / np.linalg.norm(axis)),
+        1e-3 * direction / np.linalg.norm(direction),
+    )
+    X2, Y2 = (X @ delta, Y) if setup == "eye-in-hand" else (X, Y @ delta)
+    d = tangent_difference(np.stack([X2, Y2]), np.stack([X, Y])).ravel()
+    cam = slice(0, 6) if setup == "eye-in-hand" else slice(6, 12)
+    lam = float(d @ np.linalg.solve(S, d))  # "only the camera changed" reads all of it
+    lam_block = float(d[cam] @ np.linalg.solve(S[cam, cam], d[cam]))
+    # the decision itself, by Monte Carlo of the difference: either "only it changed" test
+    Si = np.linalg.inv(S)
+    draws = np.random.default_rng(seed).multivariate_normal(d, S, size=400)
+    p = []
+    for k in (slice(0, 6), slice(6, 12)):
+        g = draws @ Si[:, k]  # T = g^T (E^T S^-1 E)^-1 g, g = E^T S^-1 d
+        p.append(chi2.sf(np.einsum("ni,ij,nj->n", g, np.linalg.inv(Si[k, k]), g), 6))
+    return (
+        float(norm.sf(norm.isf(LEVEL) - np.sqrt(lam))),
+        float(ncx2.sf(chi2.isf(LEVEL, 12), 12, lam)),
+        float(ncx2.sf(chi2.isf(LEVEL, 6), 6, lam_block)),
+        float(ncx2.sf(chi2.isf(LEVEL, 6), 6, lam)),
+        float(np.mean(2.0 * np.minimum(*p) < LEVEL)),
+    )
+
+
+def oracle_table(pairs: int, n: int) -> None:
+    print(f"\nPower at the Cramér-Rao bound (covariances known exactly), the move of the same "
+          f"{pairs} pairs:\n")  # fmt: skip
+    print("| data | any test knowing the move's direction (Neyman-Pearson) | X and Y jointly "
+          "(12 dof) | the camera's block alone (6 dof) | the camera alone, \"only it changed\" "
+          "(6 dof) | moved: X or Y alone, Bonferroni (400 draws per pair) |")  # fmt: skip
+    print("|---|---|---|---|---|---|")
+    for regime in REGIMES:
+        if REGIMES[regime][0] == "sim":
+            power = np.mean([oracle(regime, seed, n) for seed in range(pairs)], axis=0)
+            print(f"| {regime} | " + " | ".join(f"{v:.1%}" for v in power) + " |")
 
 
 def main() -> None:
@@ -143,8 +202,13 @@ def main() -> None:
     parser.add_argument("--poses", type=int, default=20)
     parser.add_argument("--processes", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--smoke", action="store_true", help="2 pairs per row, one process")
+    parser.add_argument("--oracle", action="store_true", help="only the power at the bound")
     args = parser.parse_args()
     pairs = 2 if args.smoke else args.pairs
+    if args.oracle or args.smoke:
+        oracle_table(pairs, args.poses)
+    if args.oracle:
+        return
     processes = 1 if args.smoke else args.processes
     start = time.perf_counter()
     results = {}

@@ -65,6 +65,13 @@ def test_the_statistic_is_the_hand_computed_chi_square(pair):
     assert c.total.statistic == pytest.approx(expected, rel=1e-6)
     assert c.total.p_value == pytest.approx(stats.chi2.sf(expected, 12), rel=1e-6)
     assert np.isinf(c.total.denominator_dof) and c.total.scale == 1.0
+    # X alone: the likelihood ratio of "only X changed", Y's difference read through the
+    # correlations (more than the marginal test of X's block)
+    Ci = np.linalg.inv(C)
+    g = Ci[:, :6].T @ delta
+    assert c.X.dof == 6
+    assert c.X.statistic == pytest.approx(g @ np.linalg.solve(Ci[:6, :6], g), rel=1e-6)
+    assert c.X.statistic > delta[:6] @ np.linalg.solve(C[:6, :6], delta[:6])
     assert c.X.translation_mm == pytest.approx(1e3 * np.linalg.norm(shift))
     assert c.Y.translation_mm == pytest.approx(0.0, abs=1e-9)
 
@@ -91,6 +98,54 @@ def test_an_unchanged_rig_is_not_flagged(pair):
     # far from the "moved" of a real move (p < 1e-4 above); the 5% level over many pairs is
     # measured in benchmarks/compare.py
     assert c.total.p_value > 1e-3, c.summary()
+
+
+def _known(calibration) -> dict:
+    d = calibration.to_dict()
+    d.update(covariance_dict(calibration))
+    d["covariance"].update(perturbations=[], adjustment=None, dof=None)  # taken as known
+    return d
+
+
+def _changed(d: dict, delta: np.ndarray) -> dict:
+    """``d`` with X and Y moved by the 12 tangent components ``delta`` (module docstring)."""
+    out = moved_dict(d, dt_m=delta[3:6], dr_rad=delta[:3], key="X")
+    return moved_dict(out, dt_m=delta[9:12], dr_rad=delta[6:9], key="Y")
+
+
+def test_the_tests_of_one_transform_follow_their_laws_and_the_decision_its_level(pair):
+    """Differences drawn from the summed covariance: each "only it changed" statistic is
+    chi-square with 6 dof, and the decision (the smaller p doubled) says "moved" in at most
+    alpha of the draws (Bonferroni)."""
+    _, old, _ = pair
+    d = _known(old)
+    C = 2.0 * np.asarray(d["covariance"]["matrix"], dtype=float)
+    rng = np.random.default_rng(7)
+    draws = rng.multivariate_normal(np.zeros(12), C, size=400)
+    # alpha tiny: no step down, X and Y keep their "only it changed" tests in every draw
+    comparisons = [handeye.compare(d, _changed(d, delta), alpha=1e-12) for delta in draws]
+    for which in ("X", "Y"):
+        T = [getattr(c, which).statistic for c in comparisons]
+        assert stats.kstest(T, stats.chi2(6).cdf).pvalue > 1e-3, which
+    p = np.array([c.p_value for c in comparisons])
+    np.testing.assert_allclose(
+        p, [min(1.0, 2.0 * min(c.X.p_value, c.Y.p_value)) for c in comparisons]
+    )
+    assert np.mean(p < 0.05) <= 0.05 + 3 * np.sqrt(0.05 * 0.95 / len(p))
+
+
+def test_a_knocked_camera_does_not_make_the_target_look_moved(pair):
+    """The camera moved alone: its test flags it; the target is then tested on its own block
+    with the camera's change left free (the step down), so it is not flagged with it."""
+    _, old, _ = pair
+    d = _known(old)
+    C = 2.0 * np.asarray(d["covariance"]["matrix"], dtype=float)
+    shift = 6.0 * np.sqrt(C[3, 3])  # 6 sigma of the camera's x
+    c = handeye.compare(d, _changed(d, np.r_[0, 0, 0, shift, 0, 0, np.zeros(6)]))
+    assert c.moved and c.X.sigma > 4 and c.Y.sigma < 2
+    assert any("Y tested on its own components" in n for n in c.notes)
+    C_Y = C[6:, 6:]
+    assert c.Y.statistic == pytest.approx(np.zeros(6) @ C_Y @ np.zeros(6), abs=1e-9)
 
 
 def test_results_without_the_covariance_fall_back_to_the_per_axis_sigmas(pair):

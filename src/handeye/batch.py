@@ -528,8 +528,8 @@ def _row(o: Outcome) -> dict[str, Any]:
         cam = c[c["camera"]]
         row.update(
             moved=c["moved"],
-            moved_sigma=c["total"]["sigma"],
-            moved_p=c["total"]["p_value"],
+            moved_sigma=c["sigma"],
+            moved_p=c["p_value"],
             camera_moved_mm=cam["translation_mm"],
             camera_moved_deg=cam["rotation_deg"],
         )

@@ -12,9 +12,18 @@ The test. Two independent calibrations of an unchanged rig give ``d ~ N(0, C_old
 first order, so with known covariances ``T = d^T (C_old + C_new)^+ d`` follows a chi-square law
 with ``k`` degrees of freedom, ``k`` the rank of ``C_old + C_new`` on the components both
 calibrations determine (a part the motions leave undetermined, NaN in a covariance, is left
-out). The rig "moved" when ``p < alpha`` (default 5%). Each of X and Y is also tested alone (its
-6 components), and reported as the equivalent normal deviate ``z`` with the same two-sided
-p-value ("the camera moved by 1.2 mm, 4.1 sigma").
+out). Each of X and Y is also tested alone, by the likelihood ratio of "only this transform
+changed" (a camera knocked, a target or base moved: what a recalibration looks for): with ``E``
+selecting its 6 components, ``T_X = g^T (E^T C^+ E)^+ g``, ``g = E^T C^+ d`` (chi-square, 6
+degrees of freedom), which reads the other transform's difference through the correlations of
+X and Y: more powerful than the marginal ``d_X^T C_XX^-1 d_X`` for a camera that moved alone.
+Each is reported as the normal deviate ``z`` of the same two-sided p-value ("the camera moved
+by 1.2 mm, 4.1 sigma"). The rig "moved" when Bonferroni's ``p = min(1, 2 min(p_X, p_Y)) <
+alpha`` (default 5%): for one transform moved it detects more than the joint test of the 12
+components, whose p-value is reported beside it (docs/benchmarks.md, "Compare"). When one
+moved, the other is then tested with the first one's change left free, on its own 6
+components, ``d_Y^T C_YY^-1 d_Y`` (a step down: a knocked camera does not make the target look
+moved).
 
 Estimated covariances. A covariance computed with noise levels estimated from the same poses
 (REML, ``noise.source == "estimated"``), or a jackknife over ``n`` views, is itself uncertain,
@@ -24,8 +33,10 @@ the noise are independent of the estimates of X and Y) and whiten by ``C``: ``T 
 D)^-1 u`` with ``u ~ N(0, I_k)`` and ``D = C^-1/2 Delta C^-1/2``. Its law is taken as
 ``lambda k F(k, m)`` by Kenward and Roger's match (1997, section 3) of the first two moments of
 ``T``, expanded to second order in ``D`` with their corrections, which make it exact for
-Hotelling's T^2 (a Wishart covariance) and for one estimated scale (``T / k ~ F(k, nu)``). It
-needs two numbers,
+Hotelling's T^2 (a Wishart covariance) and for one estimated scale (``T / k ~ F(k, nu)``). For
+X or Y alone ``D = B^T Delta B``, ``B = C^+ E (E^T C^+ E)^{-1/2}`` its statistic's whitening
+(``T = |B^T d|^2``, ``B^T C B = I_6``): to first order the relative error of the estimated
+``(E^T C^+ E)^-1``, as in Kenward and Roger's test of a linear hypothesis. It needs two numbers,
 
 .. math::
     a = E[(\mathrm{tr}\, D)^2], \qquad b = E[\mathrm{tr}(D^2)],
@@ -158,8 +169,9 @@ class Change:
 @dataclass(frozen=True)
 class Comparison:
     """The result of :func:`compare`: the joint test over X and Y (``total``), each transform's
-    own (``X``, ``Y``), the level ``alpha``, whether the rig ``moved`` (``total.p_value <
-    alpha``), which transform holds the camera, and ``notes`` (approximations made)."""
+    own (``X``, ``Y``: "only it changed"), the level ``alpha``, whether the rig ``moved`` (the
+    decision's ``p_value < alpha``: Bonferroni's of X's and Y's, module docstring), which
+    transform holds the camera, and ``notes`` (approximations made)."""
 
     setup: str
     total: Change
@@ -168,10 +180,11 @@ class Comparison:
     alpha: float
     camera: str
     notes: tuple[str, ...] = field(default_factory=tuple)
+    p_value: float = float("nan")  # the decision's: min(1, 2 min(p_X, p_Y)), module docstring
 
     @property
     def moved(self) -> bool:
-        return bool(self.total.p_value < self.alpha)
+        return bool(self.p_value < self.alpha)
 
     def summary(self) -> str:
         """One line: what moved, by how much, how many sigma, the verdict."""
@@ -185,9 +198,10 @@ class Comparison:
             )
         t = self.total
         law = f", F law with {t.denominator_dof:.0f}" if np.isfinite(t.denominator_dof) else ""
-        figures = f"chi2 = {t.statistic:.1f}, {t.dof} dof{law}, p = {t.p_value:.2g}"
+        joint = f"jointly chi2 = {t.statistic:.1f}, {t.dof} dof{law}, p = {t.p_value:.2g}"
+        figures = f"p = {self.p_value:.2g}, the smaller p doubled; {joint}"
         verdict = (
-            f"MOVED: the difference exceeds the uncertainties ({figures} < {self.alpha:g})"
+            f"MOVED: the difference exceeds the uncertainties ({figures}; {self.alpha:g} asked)"
             if self.moved
             else f"same rig: the difference is within the uncertainties ({figures})"
         )
@@ -197,6 +211,8 @@ class Comparison:
         return {
             "setup": self.setup,
             "moved": self.moved,
+            "p_value": self.p_value,
+            "sigma": _sigma(self.p_value),
             "alpha": self.alpha,
             "camera": self.camera,
             "total": self.total.to_dict(),
@@ -575,22 +591,38 @@ def _bonferroni(total: Change, X: Change, Y: Change) -> Change:
     return replace(total, p_value=p, sigma=_sigma(p))
 
 
-def _change(which: str, d: Array, sides: tuple[_Side, _Side], index: slice) -> Change:
+def _whitening(C: Array, tested: NDArray[np.bool_]) -> Array:
+    """``B`` (k, r) with ``B^T C B = I_r`` and ``T = |B^T d|^2`` the likelihood-ratio statistic
+    of "only the ``tested`` components changed" (module docstring): ``B = C^+ E (E^T C^+
+    E)^{-1/2}`` (on its range), ``E`` selecting them; all tested gives ``T = d^T C^+ d``."""
+    s = np.sqrt(np.maximum(np.diag(C), 1e-300))
+    w, V = np.linalg.eigh(C / np.outer(s, s))
+    keep = w > 1e-9 * max(float(w[-1]), 1e-300)
+    if tested.all():
+        return V[:, keep] / np.sqrt(w[keep]) / s[:, None]
+    inverse = (V[:, keep] / w[keep]) @ V[:, keep].T  # of the normalised C
+    wm, Vm = np.linalg.eigh(inverse[np.ix_(tested, tested)])
+    kept = wm > 1e-9 * max(float(wm[-1]), 1e-300)
+    return inverse[:, tested] @ (Vm[:, kept] / np.sqrt(wm[kept])) / s[:, None]
+
+
+def _change(
+    which: str, d: Array, sides: tuple[_Side, _Side], index: slice, others_free: bool = False
+) -> Change:
+    """The test of the ``index`` components: "only they changed", or with ``others_free`` (the
+    other transform moved) on their own block alone, ``d_X^T C_XX^-1 d_X``."""
     from scipy import stats
 
     C = sides[0].covariance + sides[1].covariance
-    dd, CC = d[index], C[index, index]
-    ok = ~np.isnan(np.diag(CC))
-    dd, CC = dd[ok], CC[np.ix_(ok, ok)]
+    tested = np.zeros(12, dtype=bool)
+    tested[index] = True
+    ok = ~np.isnan(np.diag(C)) & (tested if others_free else True)
     m, lam = float("inf"), 1.0
-    if len(dd):
-        s = np.sqrt(np.maximum(np.diag(CC), 1e-300))
-        w, V = np.linalg.eigh(CC / np.outer(s, s))
-        keep = w > 1e-9 * max(float(w[-1]), 1e-300)
-        B = V[:, keep] / np.sqrt(w[keep]) / s[:, None]  # z = B^T d, B^T CC B = I
-        z = B.T @ dd
-        statistic, dof = float(np.sum(z**2)), int(keep.sum())
-        m, lam = _law(dof, *_moments(B, sides, lambda M: M[index, index][np.ix_(ok, ok)]))
+    if (ok & tested).any():
+        B = _whitening(C[np.ix_(ok, ok)], tested[ok])
+        z = B.T @ d[ok]
+        statistic, dof = float(np.sum(z**2)), B.shape[1]
+        m, lam = _law(dof, *_moments(B, sides, lambda M: M[np.ix_(ok, ok)]))
     else:
         statistic, dof = 0.0, 0
     if not dof:
@@ -698,6 +730,13 @@ def compare(
             "the covariances are too uncertain (a jackknife over few views) for the joint law "
             "of 12 components: the joint p-value is Bonferroni's of X's and Y's"
         )
+    p = min(1.0, 2.0 * min(X.p_value, Y.p_value))
+    if p < alpha and X.p_value <= Y.p_value:  # X moved: Y tested with X's change free
+        Y = _change("Y", d, (a, b), slice(6, 12), others_free=True)
+        notes.append("Y tested on its own components, X's change left free")
+    elif p < alpha:
+        X = _change("X", d, (a, b), slice(0, 6), others_free=True)
+        notes.append("X tested on its own components, Y's change left free")
     return Comparison(
         setup=a.setup,
         total=total,
@@ -706,4 +745,5 @@ def compare(
         alpha=float(alpha),
         camera="X" if a.setup == "eye-in-hand" else "Y",
         notes=tuple(notes),
+        p_value=p,
     )

@@ -14,7 +14,9 @@ examples:
   handeye compare old.json new.json --alpha 0.01 --json
 
 The test: the change of X and Y (12 tangent components) against the sum of both calibrations'
-covariances, a chi-square test with a p-value. The full covariance is in results written by
+covariances; X and Y each tested for "only it changed" (chi-square, 6 dof), moved when the
+smaller p-value doubled is below alpha (the joint 12-dof test reported beside). The full
+covariance is in results written by
 handeye calibrate (key "covariance"); results without it are compared on their per-axis 1-sigma
 alone (no correlations: approximate, said so).
 
