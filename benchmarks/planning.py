@@ -44,7 +44,14 @@ import handeye  # noqa: E402
 from accuracy import run_trials  # noqa: E402
 from handeye.errors import HandEyeError  # noqa: E402
 from handeye.geometry import rotvec_from_matrix, transform_inverse  # noqa: E402
-from handeye.planning import CRITERIA, ViewConstraints, _candidates  # noqa: E402
+from handeye.planning import (  # noqa: E402
+    CRITERIA,
+    ViewConstraints,
+    _candidates,
+    _Solved,
+    design_model,
+    relaxation_bound,
+)
 from handeye.sim import add_noise  # noqa: E402
 from handeye.sim.arms import ARMS, ArmErrors, inverse, sag, simulate_arm  # noqa: E402
 
@@ -57,8 +64,11 @@ ERRORS = {
 }
 
 
-def measure(data, arm, q: np.ndarray, gen: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """The reported robot poses and measured camera poses at joints ``q`` (one draw)."""
+def measure(
+    data, arm, q: np.ndarray, gen: np.random.Generator, readings_too: bool = False
+) -> tuple[np.ndarray, ...]:
+    """The reported robot poses and measured camera poses at joints ``q`` (one draw), and the
+    joint readings with ``readings_too``."""
     kin = data.kinematic_error
     G = sag(kin.apply(arm).forward(q), kin.compliance_rad_per_m)
     readings = q + np.radians(data.errors.reading_deg) * gen.standard_normal(q.shape)
@@ -66,7 +76,8 @@ def measure(data, arm, q: np.ndarray, gen: np.random.Generator) -> tuple[np.ndar
         C = transform_inverse(data.X) @ transform_inverse(G) @ data.Y
     else:
         C = transform_inverse(data.Y) @ G @ data.X
-    return arm.forward(readings), add_noise(C, np.radians(CAMERA_DEG), CAMERA_MM / 1e3, gen)
+    out = (arm.forward(readings), add_noise(C, np.radians(CAMERA_DEG), CAMERA_MM / 1e3, gen))
+    return (*out, readings) if readings_too else out
 
 
 def x_error(cal, X: np.ndarray) -> np.ndarray:
@@ -188,6 +199,213 @@ def trial(task: tuple) -> dict | None:
     }
 
 
+# --------------------------------------------------------------------------------------------
+# --model links: the recorded poses, the planner and the Monte Carlo with the joints
+
+
+ESTIMATORS = ("auto", "links")  # calibrate(..., joints=, robot_model=...)
+
+
+def monte_carlo_links(data, arm, q: np.ndarray, draws: int, seed: int) -> dict[str, np.ndarray]:
+    """Per estimator (``robot_model="auto"`` and ``"links"``), (draws, 6) errors of X against
+    the effective truth, calibrated from the poses at joints ``q`` WITH their readings; and the
+    share of the draws where ``auto`` chose the link model."""
+    gen, chain = np.random.default_rng(seed), arm.chain()
+    out: dict[str, list] = {name: [] for name in ESTIMATORS}
+    chose = []
+    for _ in range(draws):
+        G, C, readings = measure(data, arm, q, gen, readings_too=True)
+        try:
+            cal = handeye.calibrate(G, C, setup=data.setup, joints=readings, kinematics=chain)
+            chose.append(cal.robot_model.chosen == "links")
+            links = cal if chose[-1] else handeye.calibrate(
+                G, C, setup=data.setup, joints=readings, kinematics=chain, robot_model="links"
+            )  # fmt: skip
+        except HandEyeError:
+            continue
+        out["auto"].append(x_error(cal, data.effective_X))
+        out["links"].append(x_error(links, data.effective_X))
+    result = {name: np.array(e) for name, e in out.items()}
+    result["chose_links"] = np.array([np.mean(chose) if chose else np.nan])
+    return result
+
+
+def rig(seed: int, errors: str):
+    """The rig of ``seed``: its arm, setup and simulated data (5 recorded poses)."""
+    arm = ARMS[list(ARMS)[seed % len(ARMS)]]
+    setup = "eye-in-hand" if seed % 2 == 0 else "eye-to-hand"
+    data = simulate_arm(arm, N0, setup=setup, errors=ERRORS[errors],
+                        camera_rotation_deg=CAMERA_DEG, camera_translation_mm=CAMERA_MM,
+                        rng=seed)  # fmt: skip
+    return arm, setup, data
+
+
+def random_pool(arm, seed: int, cal, design=None):
+    """The random designs' candidates (their own generator, as in the pose model's run): the
+    feasible poses of 2000 views, their joints, and the generator that draws from them."""
+    other = np.random.default_rng(50_000 + seed)
+    solved = _Solved(lambda G: inverse(arm, G, rng=other), arm.dof)
+    G_pool, C_pool = _candidates(2000, np.random.default_rng(seed + 1), CONSTRAINTS, cal.X, cal.Y,
+                                 cal.setup, cal.T_base_gripper, solved)  # fmt: skip
+    return G_pool, C_pool, solved.joints, other
+
+
+def trial_links(task: tuple) -> dict | None:
+    seed, draws, errors, criterion, exchange, edges = task
+    arm, setup, data = rig(seed, errors)
+    chain = arm.chain()
+    try:
+        cal0 = handeye.calibrate(data.T_base_gripper, data.T_cam_target, setup=setup,
+                                 joints=data.joint_readings, kinematics=chain)  # fmt: skip
+    except HandEyeError:
+        return None
+    gen = np.random.default_rng(seed)
+    start, cpu = time.perf_counter(), time.process_time()
+    try:
+        p = handeye.plan(calibration=cal0, kinematics=chain, joints=data.joint_readings,
+                         inverse=lambda G: inverse(arm, G, rng=gen), n_poses=N_PLANNED,
+                         constraints=CONSTRAINTS, criterion=criterion, exchange=exchange,
+                         edges=edges, rng=seed)  # fmt: skip
+    except HandEyeError:
+        return None
+    seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
+    G_pool, _, q_pool, other = random_pool(arm, seed, cal0)
+    if len(G_pool) < N_RANDOM:
+        return None
+    q_rand = q_pool[other.choice(len(G_pool), N_RANDOM, replace=False)]
+    e_plan = monte_carlo_links(data, arm, np.vstack([data.joints, p.joints]), draws, 100_000 + seed)
+    e_rand = monte_carlo_links(data, arm, np.vstack([data.joints, q_rand]), draws, 200_000 + seed)
+    if min(len(e_plan["links"]), len(e_rand["links"])) < 2:
+        return None
+
+    def rms(e: np.ndarray, part: slice) -> float:
+        return float(np.sqrt(np.mean(np.sum(e[:, part] ** 2, axis=1))))
+
+    row = {"seed": seed, "arm": arm.name, "setup": setup, "seconds": seconds, "cpu": cpu,
+           "predicted_rot_deg": float(np.linalg.norm(p.sigma_rotation_deg[-1])),
+           "predicted_trans_mm": float(np.linalg.norm(p.sigma_translation_mm[-1])),
+           "recorded_chose_links": cal0.robot_model.chosen == "links",
+           "chose_links_planned": float(e_plan["chose_links"][0]),
+           "chose_links_random": float(e_rand["chose_links"][0])}  # fmt: skip
+    for name in ESTIMATORS:
+        for design, e in (("planned", e_plan[name]), ("random", e_rand[name])):
+            row[f"{design}_{name}_rot_deg"] = np.degrees(rms(e, slice(0, 3)))
+            row[f"{design}_{name}_trans_mm"] = 1e3 * rms(e, slice(3, 6))
+    return row
+
+
+def report_links(rows: list[dict], asked: int, draws: int) -> None:
+    def col(key: str) -> np.ndarray:
+        return np.array([r[key] for r in rows])
+
+    print(f"\n{len(rows)} of {asked} rigs ({draws} Monte Carlo draws per design), "
+          f"5 recorded poses + {N_PLANNED} planned or + {N_RANDOM} random, every calibration "
+          "with the joint readings; errors against the effective truth X_eff.\n")  # fmt: skip
+    print("| 1-sigma of X_eff (RMS error, MC) | estimator | median, 5 + 10 planned | median, "
+          "5 + 30 random | planned / random 30, median over rigs | rigs where planned <= "
+          "random 30 |")  # fmt: skip
+    print("|---|---|---|---|---|---|")
+    for part, unit in (("rot", "deg"), ("trans", "mm")):
+        for name in ESTIMATORS:
+            a, b = col(f"planned_{name}_{part}_{unit}"), col(f"random_{name}_{part}_{unit}")
+            print(f"| {'rotation' if part == 'rot' else 'translation'} ({unit}) | `{name}` | "
+                  f"{np.median(a):.4f} | {np.median(b):.4f} | {np.median(a / b):.3f} | "
+                  f"{np.mean(a <= b):.0%} |")  # fmt: skip
+    print(
+        "\n| predicted (link model) / measured 1-sigma of X_eff (5 + 10 planned) | estimator | "
+        "median over rigs | pooled (RMS predicted / RMS measured) | rigs within 20% |"
+    )
+    print("|---|---|---|---|---|")
+    for part, unit in (("rot", "deg"), ("trans", "mm")):
+        for name in ESTIMATORS:
+            p, m = col(f"predicted_{part}_{unit}"), col(f"planned_{name}_{part}_{unit}")
+            r = p / m
+            pooled = np.sqrt(np.mean(p**2)) / np.sqrt(np.mean(m**2))
+            within = np.mean(np.abs(r - 1) <= 0.2)
+            print(f"| {'rotation' if part == 'rot' else 'translation'} | `{name}` | "
+                  f"{np.median(r):.3f} | {pooled:.3f} | {within:.0%} |")  # fmt: skip
+    s, c = col("seconds"), col("cpu")
+    print(f"\nThe link model chosen by `auto`: on the 5 recorded poses in "
+          f"{np.mean(col('recorded_chose_links')):.0%} of the rigs; on 5 + 10 planned in "
+          f"{np.nanmean(col('chose_links_planned')):.0%} of the draws, on 5 + 30 random in "
+          f"{np.nanmean(col('chose_links_random')):.0%}.")  # fmt: skip
+    print(f"Planner time for 10 poses (2000 candidates, the link model, the inverse kinematics "
+          f"included), CPU: median {np.median(c):.3f} s, max {np.max(c):.3f} s (wall "
+          f"{np.median(s):.2f} / {np.max(s):.2f} s).")  # fmt: skip
+
+
+# --------------------------------------------------------------------------------------------
+# --bound: the best any 10 poses of the candidates can do, in the model
+
+
+PARTS = (("rotation", slice(0, 3)), ("translation", slice(3, 6)))
+
+
+def trial_bound(task: tuple) -> dict | None:
+    seed, _, errors, criterion, exchange, edges = task
+    arm, setup, data = rig(seed, errors)
+    chain = arm.chain()
+    try:
+        cal_poses = handeye.calibrate(data.T_base_gripper, data.T_cam_target, setup=setup)
+        cal_joints = handeye.calibrate(data.T_base_gripper, data.T_cam_target, setup=setup,
+                                       joints=data.joint_readings, kinematics=chain)  # fmt: skip
+    except HandEyeError:
+        return None
+    row: dict = {"seed": seed, "arm": arm.name, "setup": setup}
+    for model, cal in (("poses", cal_poses), ("links", cal_joints)):
+        links = model == "links"
+        design = design_model(calibration=cal, kinematics=chain if links else None,
+                              joints=data.joint_readings if links else None)  # fmt: skip
+        G_pool, C_pool, q_pool, other = random_pool(arm, seed, cal)
+        if len(G_pool) < N_RANDOM:
+            return None
+        F = design.factors(G_pool, C_pool, q_pool)
+        gen = np.random.default_rng(seed)
+        p = handeye.plan(calibration=cal, kinematics=chain if links else None,
+                         joints=data.joint_readings if links else None,
+                         inverse=lambda G, gen=gen: inverse(arm, G, rng=gen), n_poses=N_PLANNED,
+                         constraints=CONSTRAINTS, criterion=criterion, exchange=exchange,
+                         edges=edges, rng=seed)  # fmt: skip
+        Fp = design.factors(p.T_base_gripper, p.T_cam_target, p.joints)
+        idx = other.choice(len(G_pool), N_RANDOM, replace=False)
+        M_rand = design.M0 + np.einsum("mpk,mqk->pq", F[idx], F[idx])
+        M_plan = design.M0 + np.einsum("mpk,mqk->pq", Fp, Fp)
+        for name, part in PARTS:
+            bound, value, _ = relaxation_bound(design.M0, F, N_PLANNED, part)
+            row[f"{model}_{name}_bound"] = bound
+            row[f"{model}_{name}_relaxed"] = value
+            row[f"{model}_{name}_random30"] = float(np.sum(design.sigmas(M_rand)[part] ** 2))
+            row[f"{model}_{name}_planned"] = float(np.sum(design.sigmas(M_plan)[part] ** 2))
+    return row
+
+
+def report_bound(rows: list[dict], asked: int) -> None:
+    def col(key: str) -> np.ndarray:
+        return np.array([r[key] for r in rows])
+
+    print(f"\n{len(rows)} of {asked} rigs: the predicted trace of X's covariance (rotation, "
+          "translation) after 5 recorded + 10 poses: the lower bound over every design of 10 of "
+          "the candidates (the convex relaxation, certified by the Frank-Wolfe gap), the greedy "
+          "D-optimal design, against 5 + 30 random candidates; the square roots (1-sigma as "
+          "the norm over the axes) in the medians.\n")  # fmt: skip
+    print(
+        "| model | part | median sqrt(bound) | median sqrt(relaxed optimum) | median sqrt(greedy "
+        "D, 10) | median sqrt(random 30) | bound / random 30, median | rigs where even the "
+        "bound is above random 30 | greedy / bound, median | rigs where greedy < bound |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for model in ("poses", "links"):
+        for name, _ in PARTS:
+            b, v = col(f"{model}_{name}_bound"), col(f"{model}_{name}_relaxed")
+            r, g = col(f"{model}_{name}_random30"), col(f"{model}_{name}_planned")
+            unit, scale = ("deg", np.degrees(1.0)) if name == "rotation" else ("mm", 1e3)
+            print(f"| {model} | {name} ({unit}) | {scale * np.median(np.sqrt(b)):.4f} | "
+                  f"{scale * np.median(np.sqrt(v)):.4f} | {scale * np.median(np.sqrt(g)):.4f} | "
+                  f"{scale * np.median(np.sqrt(r)):.4f} | {np.median(b / r):.3f} | "
+                  f"{np.mean(b > r):.0%} | {np.median(g / b):.3f} | "
+                  f"{np.mean(g < b * (1 - 1e-9)):.0%} |")  # fmt: skip
+
+
 def sigma_tables(rows: list[dict], truth: str) -> None:
     """The measured 1-sigma of the designs and the predicted / measured table, against the
     physical truth (``truth=""``) or the effective one (``"eff_"``)."""
@@ -274,6 +492,12 @@ def main() -> None:
                         help="Fedorov's exchange after the greedy choice (default on)")  # fmt: skip
     parser.add_argument("--edges", type=float, default=0.5,
                         help="fraction of candidates on the constraints' edges (0.5)")  # fmt: skip
+    parser.add_argument("--model", choices=("poses", "links"), default="poses",
+                        help="links: the 5 recorded poses, the planner and the Monte Carlo with "
+                        "the joint readings (the robot's link model)")  # fmt: skip
+    parser.add_argument("--bound", action="store_true",
+                        help="instead of the Monte Carlo: the lower bound of any 10 poses (the "
+                        "convex relaxation of A-optimal design), both models")  # fmt: skip
     parser.add_argument("--rows", metavar="FILE", help="also write each rig's figures (JSON)")
     parser.add_argument("--smoke", action="store_true", help="2 rigs, 2 draws, one process")
     args = parser.parse_args()
@@ -282,10 +506,16 @@ def main() -> None:
     start = time.perf_counter()
     tasks = [(s, draws, args.errors, args.criterion, args.exchange, args.edges)
              for s in range(rigs)]  # fmt: skip
-    rows = [r for r in run_trials(trial, tasks, processes, "planning") if r is not None]
+    fn = trial_bound if args.bound else trial_links if args.model == "links" else trial
+    rows = [r for r in run_trials(fn, tasks, processes, "planning") if r is not None]
     print(f"\nArm errors: {args.errors} ({ERRORS[args.errors]}); criterion {args.criterion}, "
-          f"exchange {args.exchange}, edges {args.edges}.")  # fmt: skip
-    report(rows, rigs, draws)
+          f"exchange {args.exchange}, edges {args.edges}; model {args.model}.")  # fmt: skip
+    if args.bound:
+        report_bound(rows, rigs)
+    elif args.model == "links":
+        report_links(rows, rigs, draws)
+    else:
+        report(rows, rigs, draws)
     if args.rows:
         import json
 

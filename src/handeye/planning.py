@@ -60,6 +60,7 @@ import numpy.typing as npt
 from numpy.typing import NDArray
 
 from handeye.errors import InputError
+from handeye.estimation.kinematics import PRIOR_START, Chain, Prior, link_information
 from handeye.estimation.model import NoiseModel
 from handeye.geometry import matrix_from_rotvec, rotvec_from_matrix, transform_from
 from handeye.geometry.se3 import RandomLike, _rng, transform_inverse
@@ -67,12 +68,15 @@ from handeye.result import Calibration
 
 __all__ = [
     "CRITERIA",
+    "DesignModel",
     "Hint",
     "Plan",
     "ViewConstraints",
+    "design_model",
     "next_pose_hint",
     "plan",
     "pose_information",
+    "relaxation_bound",
     "weakest_direction",
 ]
 
@@ -80,6 +84,7 @@ Array = NDArray[np.float64]
 Criterion = Literal["D", "DX", "AX", "worst"]
 CRITERIA: tuple[str, ...] = ("D", "DX", "AX", "worst")
 Feasible = Callable[[Array], NDArray[np.bool_]]
+Inverse = Callable[[Array], tuple[Array, NDArray[np.bool_]]]
 
 #: The search's defaults: Fedorov's exchange after the greedy choice, and the fraction of the
 #: candidates drawn on the constraints' edges (docs/benchmarks.md, "Plan, compare, batch").
@@ -171,7 +176,14 @@ class Plan:
     X, Y, noise:
         The transforms and noise levels the information was evaluated at.
     seconds:
-        The planner's time (the ``feasible`` filter included).
+        The planner's time (the ``feasible`` filter or the ``inverse`` included).
+    model:
+        The model designed on: ``"poses"`` or ``"links"`` (:class:`DesignModel`).
+    joints, joint_names:
+        (N, dof) the proposed poses' joint angles when an ``inverse`` gave them (else None),
+        and the chain's joint names (with ``kinematics``).
+    link_prior, camera_levels:
+        The link model's prior sizes (rad, rad, m) and camera levels (rad, m), or None.
     """
 
     setup: str
@@ -192,6 +204,11 @@ class Plan:
     target: tuple[float, float] | None = None
     poses_needed: int | None = None
     notes: tuple[str, ...] = field(default_factory=tuple)
+    model: str = "poses"
+    joints: Array | None = None
+    joint_names: tuple[str, ...] = ()
+    link_prior: Prior | None = None
+    camera_levels: tuple[float, float] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         def rows(a: Array) -> list[list[float | None]]:
@@ -216,11 +233,22 @@ class Plan:
             "target": None if self.target is None else list(self.target),
             "poses_needed": self.poses_needed,
             "notes": list(self.notes),
+            "model": self.model,
+            "joints": None if self.joints is None else self.joints.tolist(),
+            "joint_names": list(self.joint_names),
+            "link_prior": None
+            if self.link_prior is None
+            else {
+                "offset_deg": float(np.degrees(self.link_prior[0])),
+                "tilt_deg": float(np.degrees(self.link_prior[1])),
+                "translation_mm": 1e3 * self.link_prior[2],
+            },
         }
 
     def __str__(self) -> str:
         lines = [
-            f"handeye plan ({self.setup}, criterion {self.criterion}, greedy): "
+            f"handeye plan ({self.setup}, criterion {self.criterion}, greedy"
+            f"{', the link model' if self.model == 'links' else ''}): "
             f"{len(self.T_base_gripper)} poses from {self.n_feasible} feasible of "
             f"{self.n_candidates} candidates, {self.n_recorded} recorded, {self.seconds:.2f} s",
             "  poses   largest 1-sigma of X: rotation deg   translation mm",
@@ -278,6 +306,199 @@ def _sigmas(M: Array) -> Array:
         touched = np.any(np.abs(null) > 1e-6, axis=0)
         sd = np.where(touched, np.nan, sd)
     return np.asarray(sd, dtype=np.float64)
+
+
+# --------------------------------------------------------------------------------------------
+# the model a design is on: the poses as reported, or the robot's link model
+
+
+@dataclass(frozen=True, eq=False)
+class DesignModel:
+    """The model whose information a design is chosen on (:func:`design_model`).
+
+    Attributes
+    ----------
+    model:
+        ``"poses"``: the pose likelihood, ``theta = (X, Y)`` (12 parameters); ``"links"``: the
+        link model of :class:`~handeye.estimation.kinematics.LinkProblem`, ``theta = (X, Y,
+        E)`` in the complement of its gauge: the first 12 coordinates X and Y, the others the
+        free directions of the link errors ``E`` (``basis`` (6 (n - 1), g), orthonormal).
+    setup, X, Y, noise:
+        Where the information is evaluated (``noise``: the pose model's levels).
+    M0:
+        (p, p) the information of the recorded poses (with the link prior's for the link model).
+    recorded:
+        (n, 4, 4) the recorded gripper poses used, or None.
+    chain, errors, levels, prior:
+        The link model's chain, link errors ``E`` (None: nominal), camera levels (rad, m: the
+        joint readings' noise carried through the chain is in them) and prior sizes.
+    notes:
+        Where the link model's sizes came from.
+    """
+
+    model: str
+    setup: str
+    X: Array
+    Y: Array
+    noise: NoiseModel
+    M0: Array
+    recorded: Array | None = None
+    chain: Chain | None = None
+    errors: Array | None = None
+    levels: tuple[float, float] | None = None
+    prior: Prior | None = None
+    basis: Array | None = None
+    notes: tuple[str, ...] = ()
+
+    @property
+    def size(self) -> int:
+        """The number of parameters ``p`` (12 for the pose model)."""
+        return len(self.M0)
+
+    def factors(
+        self, T_base_gripper: Array, T_cam_target: Array, joints: Array | None = None
+    ) -> Array:
+        """(m, p, 6) the factors ``F_i`` of the information ``F_i F_i^T`` of poses (the link
+        model needs their joints (m, dof))."""
+        if self.chain is None:
+            return pose_information(
+                T_base_gripper, T_cam_target, self.X, self.Y, self.setup, self.noise
+            )
+        if joints is None:
+            raise InputError("the link model needs the joints of every pose (an inverse=)")
+        assert self.levels is not None and self.prior is not None and self.basis is not None
+        F, _, _ = link_information(
+            self.chain, joints, T_cam_target, self.setup, self.X, self.Y, self.errors,
+            self.levels, self.prior,
+        )  # fmt: skip
+        return _reduced(F, self.basis)
+
+    def sigmas(self, M: Array) -> Array:
+        """(12,) the 1-sigma of X and Y (rad, m) under the information ``M`` (E marginalised;
+        NaN where undetermined)."""
+        return _sigmas(M)[:12]
+
+
+def _reduced(F: Array, basis: Array) -> Array:
+    """The factors (m, 12 + 6 (n - 1), 6) in the gauge's complement: (m, 12 + g, 6)."""
+    return np.concatenate([F[:, :12], np.einsum("pg,mpk->mgk", basis, F[:, 12:])], axis=1)
+
+
+def _link_sizes(
+    calibration: Calibration, G: Array, C: Array, noise: NoiseModel
+) -> tuple[tuple[float, float], Prior, Array | None, str]:
+    """The link model's camera levels, prior sizes and link errors. The levels: the pose
+    model's noise carried to the camera side (:func:`_camera_levels`; the link fit's own levels
+    at a few poses can collapse, its link errors absorbing the residuals: 1e-12 m was seen at 5
+    poses). The prior sizes and link errors: those the calibration's link model estimated (its
+    ``robot_model`` record: the ``links`` candidate), else
+    :data:`~handeye.estimation.kinematics.PRIOR_START` and nominal links."""
+    levels = _camera_levels(G, C, calibration.X, calibration.Y, calibration.setup, noise)
+    record = calibration.robot_model
+    links = None if record is None else next(
+        (c for c in record.candidates if c["name"] == "links"), None
+    )  # fmt: skip
+    if record is not None and links is not None and links["prior"] is not None:
+        p = links["prior"]
+        prior: Prior = (
+            float(np.radians(p["offset_deg"])),
+            float(np.radians(p["tilt_deg"])),
+            p["translation_mm"] / 1e3,
+        )
+        return levels, prior, record.errors, "the link prior's sizes as the calibration estimated"
+    return (
+        levels,
+        PRIOR_START,
+        None,
+        "the recorded poses were calibrated without joints: the link prior's default sizes "
+        "(0.03 deg offsets, 0.01 deg tilts, 0.3 mm)",
+    )
+
+
+def _camera_levels(
+    G: Array | None, C: Array | None, X: Array, Y: Array, setup: str, noise: NoiseModel
+) -> tuple[float, float]:
+    """The pose model's noise as white camera-side levels (rad, m): the RMS per axis of the
+    rotation and translation blocks of ``Sigma_i`` (module docstring) over the poses ``G``, ``C``
+    (without poses, the robot's and the camera's levels added in quadrature)."""
+    s = noise.as_array()
+    if G is None or C is None or not len(G):
+        return float(np.hypot(s[0], s[2])), float(np.hypot(s[1], s[3]))
+    from handeye.estimation.likelihood import chain_residual_model
+
+    _, A_rot, A_trans, _ = chain_residual_model(G, C, X, Y, setup)
+    Sigma = s[0] ** 2 * A_rot @ np.swapaxes(A_rot, 1, 2) + s[1] ** 2 * A_trans @ np.swapaxes(
+        A_trans, 1, 2
+    )
+    d = np.mean(np.diagonal(Sigma, axis1=1, axis2=2), axis=0)
+    return float(np.sqrt(np.mean(d[:3]) + s[2] ** 2)), float(np.sqrt(np.mean(d[3:]) + s[3] ** 2))
+
+
+def design_model(
+    T_base_gripper: npt.ArrayLike | None = None,
+    T_cam_target: npt.ArrayLike | None = None,
+    *,
+    setup: str = "eye-in-hand",
+    calibration: Calibration | None = None,
+    X: npt.ArrayLike | None = None,
+    Y: npt.ArrayLike | None = None,
+    noise: NoiseModel | None = None,
+    kinematics: Chain | None = None,
+    joints: npt.ArrayLike | None = None,
+    link_prior: Prior | None = None,
+) -> DesignModel:
+    """The model :func:`plan` designs on (its parameters as :func:`plan`'s): the pose model, or
+    with ``kinematics`` the link model, its information of the recorded poses evaluated at the
+    calibration's X, Y and link errors, with the prior sizes and camera levels the calibration's
+    link model estimated (``joints``: the recorded poses' readings; poses are calibrated with
+    them, ``robot_model="auto"``), or ``link_prior`` (rad, rad, m) when given."""
+    if kinematics is None:
+        if joints is not None:
+            raise InputError("joints= goes with kinematics= (the robot's chain, handeye.Chain)")
+        X_, Y_, model, M0, recorded, setup_ = _start(
+            T_base_gripper, T_cam_target, calibration, setup, X, Y, noise
+        )
+        return DesignModel("poses", setup_, X_, Y_, model, M0, recorded)
+    if not isinstance(kinematics, Chain):
+        raise InputError(f"kinematics must be a handeye.Chain; got {type(kinematics).__name__}")
+    recorded_given = calibration is not None or T_base_gripper is not None
+    if recorded_given and joints is None:
+        raise InputError("the link model needs joints= (n, dof): the recorded poses' readings")
+    if calibration is None and T_base_gripper is not None:
+        from handeye.calibration import calibrate
+
+        if T_cam_target is None:
+            raise InputError("give both T_base_gripper and T_cam_target (or neither)")
+        calibration = calibrate(
+            T_base_gripper, T_cam_target, setup=setup, joints=joints, kinematics=kinematics
+        )
+    X_, Y_, model, _, recorded, setup_ = _start(None, None, calibration, setup, X, Y, noise)
+    q0, C0 = np.zeros((0, kinematics.dof)), np.zeros((0, 4, 4))
+    levels, prior, E = _camera_levels(None, None, X_, Y_, setup_, model), PRIOR_START, None
+    note = "a first plan: the link prior's default sizes and the noise on the camera side"
+    if calibration is not None:
+        assert calibration.T_cam_target is not None and calibration.T_base_gripper is not None
+        keep = calibration.inliers
+        assert joints is not None
+        q0 = kinematics.check_joints(joints, len(keep))[keep]
+        C0 = calibration.T_cam_target[keep]
+        levels, prior, E, note = _link_sizes(
+            calibration, calibration.T_base_gripper[keep], C0, model
+        )
+    if link_prior is not None:
+        prior, note = link_prior, "the link prior's sizes as given"
+    F0, P, gauge = link_information(kinematics, q0, C0, setup_, X_, Y_, E, levels, prior)
+    from scipy.linalg import null_space
+
+    basis = null_space(gauge[:, 12:])
+    N = np.zeros((len(P), 12 + basis.shape[1]))
+    N[:12, :12] = np.eye(12)
+    N[12:, 12:] = basis
+    F = _reduced(F0, basis)
+    M0 = np.einsum("mpk,mqk->pq", F, F) + N.T @ P @ N
+    return DesignModel(
+        "links", setup_, X_, Y_, model, M0, recorded, kinematics, E, levels, prior, basis, (note,)
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -368,10 +589,12 @@ def _scores(M: Array, F: Array, criterion: Criterion, lever_m: float) -> Array:
     """The criterion of adding each candidate (larger is better)."""
     Minv = np.linalg.inv(M)
     K = np.eye(6) + np.swapaxes(F, 1, 2) @ Minv @ F  # (m, 6, 6)
-    if criterion == "D":
+    if criterion == "D" and len(M) == 12:
         return np.asarray(np.linalg.slogdet(K)[1], dtype=np.float64)
-    MF = Minv @ F  # (m, 12, 6)
-    C = Minv - MF @ np.linalg.solve(K, np.swapaxes(MF, 1, 2))
+    MF = (Minv @ F)[:, :12]  # (m, 12, 6): X and Y, the link errors marginalised
+    C = Minv[:12, :12] - MF @ np.linalg.solve(K, np.swapaxes(MF, 1, 2))
+    if criterion == "D":
+        return -np.asarray(np.linalg.slogdet(C)[1], dtype=np.float64)
     if criterion == "DX":
         return -np.asarray(np.linalg.slogdet(C[:, :6, :6])[1], dtype=np.float64)
     w = np.r_[np.full(3, lever_m), np.ones(3)]
@@ -502,6 +725,30 @@ def nominal_geometry(setup: str) -> tuple[Array, Array]:
     return transform_from(np.eye(3), [0.0, 0.0, 0.02]), transform_from(down, [0.5, 0.0, 1.0])
 
 
+class _Solved:
+    """An ``inverse`` as the ``feasible`` filter of :func:`_candidates` (called once, on the
+    candidates within the other constraints), keeping the joints of those it reached."""
+
+    def __init__(self, inverse: Inverse, dof: int | None) -> None:
+        self.inverse, self.dof = inverse, dof
+        self.joints: Array | None = None
+
+    def __call__(self, G: Array) -> NDArray[np.bool_]:
+        q, ok = self.inverse(G)
+        q, ok = np.asarray(q, dtype=np.float64), np.asarray(ok, dtype=bool)
+        if ok.shape != (len(G),) or q.ndim != 2 or len(q) != len(G):
+            raise InputError(
+                f"inverse(...) must return joints (m, dof) and one bool per pose: got shapes "
+                f"{q.shape} and {ok.shape} for {len(G)} poses"
+            )
+        if self.dof is not None and q.shape[1] != self.dof:
+            raise InputError(
+                f"inverse(...) gave {q.shape[1]} joints per pose; the chain has {self.dof}"
+            )
+        self.joints = q[ok]
+        return ok
+
+
 def plan(
     T_base_gripper: npt.ArrayLike | None = None,
     T_cam_target: npt.ArrayLike | None = None,
@@ -515,6 +762,10 @@ def plan(
     criterion: Criterion = "D",
     constraints: ViewConstraints | None = None,
     feasible: Feasible | None = None,
+    kinematics: Chain | None = None,
+    joints: npt.ArrayLike | None = None,
+    inverse: Inverse | None = None,
+    link_prior: Prior | None = None,
     target: tuple[float, float] | None = None,
     max_poses: int = 60,
     candidates: int = 2000,
@@ -545,6 +796,15 @@ def plan(
     feasible:
         Optional filter ``feasible(T_base_gripper (m, 4, 4)) -> (m,) bool`` (e.g. the arm's
         reachability).
+    kinematics, joints:
+        The robot's chain and the recorded poses' joint readings (n, dof): design on the link
+        model (:func:`design_model`; needs ``inverse``).
+    inverse:
+        Instead of ``feasible``: the inverse kinematics ``inverse(T_base_gripper (m, 4, 4)) ->
+        (joints (m, dof), reached (m,) bool)`` (e.g. ``handeye.sim.arms.inverse`` of an arm);
+        the poses it reaches are the candidates, and the plan carries their joints.
+    link_prior:
+        The link model's prior sizes (rad, rad, m) instead of the calibration's estimate.
     target:
         ``(rotation_deg, translation_mm)``: also find how many proposed poses bring the largest
         1-sigma of X within it (greedy, up to ``max_poses``).
@@ -578,39 +838,48 @@ def plan(
         raise InputError(f"unknown criterion {criterion!r}; expected one of: {', '.join(CRITERIA)}")
     if target is not None and not (target[0] > 0 and target[1] > 0):
         raise InputError(f"target sigma must be > 0 deg and > 0 mm; got {target}")
-    c = ViewConstraints() if constraints is None else constraints
-    X_, Y_, model, M0, recorded, setup_ = _start(
-        T_base_gripper, T_cam_target, calibration, setup, X, Y, noise
-    )
     if not 0.0 <= edges <= 1.0:
         raise InputError(f"edges must be a fraction within 0-1; got {edges}")
-    G, C = _candidates(candidates, _rng(rng), c, X_, Y_, setup_, recorded, feasible, edges)
+    if inverse is not None and feasible is not None:
+        raise InputError(
+            "give feasible= or inverse= (which filters the poses it reaches), not both"
+        )
+    if kinematics is not None and inverse is None:
+        raise InputError("the link model needs each candidate's joints: give inverse=")
+    c = ViewConstraints() if constraints is None else constraints
+    design = design_model(
+        T_base_gripper, T_cam_target, setup=setup, calibration=calibration, X=X, Y=Y,
+        noise=noise, kinematics=kinematics, joints=joints, link_prior=link_prior,
+    )  # fmt: skip
+    solved = (
+        None
+        if inverse is None
+        else _Solved(inverse, None if kinematics is None else kinematics.dof)
+    )
+    G, C = _candidates(
+        candidates, _rng(rng), c, design.X, design.Y, design.setup, design.recorded,
+        feasible if solved is None else solved, edges,
+    )  # fmt: skip
     if len(G) < n_poses:
         raise InputError(
             f"only {len(G)} of {candidates} candidate poses satisfy the constraints (view, "
             f"workspace, rotation, feasibility); {n_poses} asked: widen the constraints"
         )
-    F = pose_information(G, C, X_, Y_, setup_, model)
+    q = None if solved is None else solved.joints
+    F = design.factors(G, C, q)
     lever = float(np.mean(c.distance_m)) if lever_m is None else lever_m
-    prior = _prior(prior_rotation_deg, prior_translation_m)
+    prior = np.zeros((design.size, design.size))
+    prior[:12, :12] = _prior(prior_rotation_deg, prior_translation_m)
     k = max(n_poses, max_poses if target is not None else 0)
-    chosen = _greedy(M0, F, n_poses, criterion, lever, prior)
+    chosen = _greedy(design.M0, F, n_poses, criterion, lever, prior)
     if exchange:
-        chosen = _exchange(M0, F, chosen, criterion, lever, prior)
-    chosen = _greedy(M0, F, k, criterion, lever, prior, chosen)  # on to the target
-    infos = _infos(M0, F, chosen)
-    sd = np.array([_sigmas(M) for M in [M0, *infos]])
+        chosen = _exchange(design.M0, F, chosen, criterion, lever, prior)
+    chosen = _greedy(design.M0, F, k, criterion, lever, prior, chosen)  # on to the target
+    sd = np.array([design.sigmas(M) for M in [design.M0, *_infos(design.M0, F, chosen)]])
     rot, trans = np.degrees(sd[:, 0:3]), 1e3 * sd[:, 3:6]
-    needed = None
-    if target is not None:
-        ok = np.flatnonzero(
-            (np.nanmax(np.where(np.isnan(rot), np.inf, rot), axis=1) <= target[0])
-            & (np.nanmax(np.where(np.isnan(trans), np.inf, trans), axis=1) <= target[1])
-        )
-        needed = int(ok[0]) if len(ok) else None
     m = n_poses + 1
     return Plan(
-        setup=setup_,
+        setup=design.setup,
         criterion=criterion,
         T_base_gripper=G[chosen[:n_poses]],
         T_cam_target=C[chosen[:n_poses]],
@@ -618,16 +887,103 @@ def plan(
         sigma_translation_mm=trans[:m],
         sigma_Y_rotation_deg=np.degrees(sd[:m, 6:9]),
         sigma_Y_translation_mm=1e3 * sd[:m, 9:12],
-        X=X_,
-        Y=Y_,
-        noise=model,
-        n_recorded=0 if recorded is None else len(recorded),
+        X=design.X,
+        Y=design.Y,
+        noise=design.noise,
+        n_recorded=0 if design.recorded is None else len(design.recorded),
         n_candidates=candidates,
         n_feasible=len(G),
         seconds=time.perf_counter() - start,
         target=target,
-        poses_needed=needed,
+        poses_needed=_needed(rot, trans, target),
+        notes=design.notes,
+        model=design.model,
+        joints=None if q is None else q[chosen[:n_poses]],
+        joint_names=() if kinematics is None else kinematics.joint_names,
+        link_prior=design.prior,
+        camera_levels=design.levels,
     )
+
+
+def _needed(rot: Array, trans: Array, target: tuple[float, float] | None) -> int | None:
+    """The number of proposed poses after which the largest 1-sigma of X is within ``target``
+    (rows: after 0, 1, ... poses), or None."""
+    if target is None:
+        return None
+    ok = np.flatnonzero(
+        (np.nanmax(np.where(np.isnan(rot), np.inf, rot), axis=1) <= target[0])
+        & (np.nanmax(np.where(np.isnan(trans), np.inf, trans), axis=1) <= target[1])
+    )
+    return int(ok[0]) if len(ok) else None
+
+
+def relaxation_bound(
+    M0: Array,
+    F: Array,
+    n: int,
+    part: slice,
+    *,
+    iterations: int = 300,
+    tolerance: float = 1e-3,
+) -> tuple[float, float, Array]:
+    r"""A lower bound on the trace of a block of the covariance, ``tr [M(D)^-1]_{part}``, over
+    EVERY design ``D`` of ``n`` poses from the candidates ``F`` (m, p, 6) added to ``M0``: the
+    continuous relaxation of A-optimal design,
+
+    .. math::
+        \min_w f(w) = \mathrm{tr}\, E^T \Big(M_0 + \sum_i w_i F_i F_i^T\Big)^{-1} E, \qquad
+        0 \le w_i \le 1, \quad \sum_i w_i = n,
+
+    ``E`` the columns of ``part``. ``f`` is convex (the trace of the inverse is convex on the
+    positive definite matrices, and ``M`` affine in ``w``), and every design of ``n`` distinct
+    candidates is a vertex of the polytope, so ``min f`` is below the trace of each. Solved by
+    Frank-Wolfe: the linear minimiser over the polytope puts weight 1 on the ``n`` candidates of
+    the most negative gradient ``g_i = -|F_i^T M^{-1} E|^2``, the step along it by line search.
+    By convexity ``f(w^*) >= f(w) + g^T (s - w)`` at every iterate (the Frank-Wolfe gap): the
+    largest of these is a CERTIFIED lower bound whatever the convergence; the iterations stop
+    when the gap is below ``tolerance`` of ``f``.
+
+    Returns
+    -------
+    bound : the certified lower bound.
+    value : ``f`` at the last weights (the relaxation's value, above the bound).
+    w : (m,) the last weights.
+    """
+    from scipy.optimize import minimize_scalar
+
+    m, p, _ = F.shape
+    if not 0 < n <= m:
+        raise InputError(f"n must be within 1-{m} (the candidates); got {n}")
+    A = np.swapaxes(F, 0, 1).reshape(p, 6 * m)
+    E = np.eye(p)[:, part]
+
+    def info(w: Array) -> Array:
+        return np.asarray(M0 + (A * np.repeat(w, 6)) @ A.T, dtype=np.float64)
+
+    def value(M: Array) -> float:
+        return float(np.trace(E.T @ np.linalg.solve(M, E)))
+
+    w = np.full(m, n / m)
+    M = info(w)
+    bound = -np.inf
+    f = value(M)
+    for _ in range(iterations):
+        B = np.linalg.solve(M, E)
+        g = -np.sum((A.T @ B).reshape(m, 6, -1) ** 2, axis=(1, 2))
+        s_ = np.zeros(m)
+        s_[np.argsort(g)[:n]] = 1.0
+        bound = max(bound, f + float(g @ (s_ - w)))
+        if f - bound <= tolerance * f:
+            break
+        D = info(s_) - M
+        step = minimize_scalar(
+            lambda a, M=M, D=D: value(M + a * D), bounds=(0.0, 1.0), method="bounded",
+            options={"xatol": 1e-6},
+        )  # fmt: skip
+        a = float(step.x)
+        w, M = w + a * (s_ - w), M + a * D
+        f = value(M)
+    return float(bound), f, w
 
 
 def weakest_direction(calibration: Calibration) -> tuple[str, float, Array] | None:

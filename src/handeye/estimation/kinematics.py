@@ -76,6 +76,7 @@ __all__ = [
     "choose_robot_model",
     "estimate_prior",
     "fit_links",
+    "link_information",
 ]
 
 Array = NDArray[np.float64]
@@ -487,6 +488,40 @@ def fit_links(
         converged=sol.report.converged,
         cost=sol.report.cost,
     )
+
+
+def link_information(
+    chain: Chain,
+    joints: Array,
+    T_cam_target: Array,
+    setup: str,
+    X: Array,
+    Y: Array,
+    errors: Array | None,
+    levels: tuple[float, float],
+    prior: Prior,
+) -> tuple[Array, Array, Array]:
+    r"""The information of :class:`LinkProblem` about ``theta = (X, Y, E_1 .. E_{n-1})`` (12 +
+    6 (n - 1) tangent parameters), per pose and from the prior, at ``X``, ``Y`` and the link
+    errors ``errors`` (None: nominal), from the problem's own whitened rows: pose ``i``'s camera
+    rows ``J_i`` (6 x p) give ``I_i = F_i F_i^T`` with ``F_i = J_i^T``, the prior's rows ``J_p``
+    give ``P = J_p^T J_p``, so that the fit's reduced system at these poses is ``S = sum_i I_i +
+    P`` and its covariance (the gauge held, :meth:`LinkProblem.gauge`) that of
+    :func:`fit_links` at the same levels.
+
+    Returns
+    -------
+    F : (n, p, 6) the factors of each pose.
+    P : (p, p) the prior's information.
+    gauge : (4, p) the directions held at zero.
+    """
+    problem = LinkProblem(chain, joints, T_cam_target, setup, levels, prior)
+    E = np.broadcast_to(np.eye(4), (problem.k, 4, 4)) if errors is None else errors
+    state = State((X, Y, *E))
+    Jg = problem.linearize(state, problem.evaluate(state)).Jg
+    n = len(joints)
+    Jp = Jg[n:].reshape(-1, Jg.shape[2])
+    return np.swapaxes(Jg[:n], 1, 2), Jp.T @ Jp, problem.gauge()
 
 
 @dataclass(frozen=True)
