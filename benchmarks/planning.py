@@ -499,9 +499,13 @@ def main() -> None:
                         help="instead of the Monte Carlo: the lower bound of any 10 poses (the "
                         "convex relaxation of A-optimal design), both models")  # fmt: skip
     parser.add_argument("--rows", metavar="FILE", help="also write each rig's figures (JSON)")
-    parser.add_argument("--smoke", action="store_true", help="2 rigs, 2 draws, one process")
+    parser.add_argument(
+        "--smoke", action="store_true",
+        help="2 rigs (1 with --model links or --bound), 2 draws, one process",
+    )  # fmt: skip
     args = parser.parse_args()
-    rigs, draws = (2, 2) if args.smoke else (args.rigs, args.draws)
+    light = args.bound or args.model == "links"  # the smoke of these modes: one rig
+    rigs, draws = ((1 if light else 2), 2) if args.smoke else (args.rigs, args.draws)
     processes = 1 if args.smoke else args.processes
     start = time.perf_counter()
     tasks = [(s, draws, args.errors, args.criterion, args.exchange, args.edges)

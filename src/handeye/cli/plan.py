@@ -8,8 +8,15 @@ from typing import Any
 
 import numpy as np
 
-from handeye.cli.common import add_input_arguments, check_outputs, positive_int, read_inputs
+from handeye.cli.common import (
+    ARM_NAMES,
+    add_input_arguments,
+    check_outputs,
+    positive_int,
+    read_inputs,
+)
 from handeye.errors import InputError
+from handeye.io.joints import JOINT_UNITS
 from handeye.motions import SETUPS
 from handeye.planning import CRITERIA, PLAN_EDGES, PLAN_EXCHANGE
 
@@ -21,10 +28,15 @@ examples:
   handeye plan --robot r.csv --camera c.csv --poses 8 --workspace 0.2,-0.4,0.1,0.8,0.4,0.7 \\
                --max-rotation 60 --criterion worst -o next.tum
   handeye plan --robot r.csv --camera c.csv --urdf ur5e.urdf --tip tool0 -o next.csv
+  handeye plan --robot r.csv --camera c.csv --joints j.csv --arm ur5e -o next.csv \
+               --joints-out next_joints.csv
 
-With --urdf (the optional extra 'urdf'), only poses the arm's inverse kinematics reaches within
-its joint limits are proposed: the chain from --base (default the URDF's root link) to --tip,
-the robot poses being those of --tip in --base.
+With --urdf (the optional extra 'urdf') or --arm, only poses the arm's inverse kinematics
+reaches within its joint limits are proposed: the chain from --base (default the URDF's root
+link) to --tip, the robot poses being those of --tip in --base; --joints-out writes their
+joint angles. With --joints (the recorded poses' joint readings), the plan is on the robot's
+link model: the recorded poses are calibrated with the joints, and the information is that of
+X, Y and the chain's inner link errors, the link errors marginalised.
 
 Without --robot/--camera: a first plan from the nominal geometry (eye-in-hand: the camera on the
 flange looking along its z, the target on the table at --fixed-at; eye-to-hand: the target on
@@ -87,6 +99,22 @@ def add_parser(commands: Any) -> None:
     p.add_argument("--tip", metavar="LINK", help="with --urdf: the link of the robot poses")
     p.add_argument("--base", metavar="LINK", help="with --urdf: the base link (the root)")
     p.add_argument(
+        "--arm", choices=ARM_NAMES,
+        help="a published DH table instead of a URDF (handeye.sim.arms): keep the poses it reaches",
+    )  # fmt: skip
+    p.add_argument(
+        "--joints", metavar="FILE",
+        help="the recorded poses' joint readings (as calibrate reads them; needs --urdf or "
+        "--arm): plan on the robot's link model",
+    )  # fmt: skip
+    p.add_argument(
+        "--joint-units", choices=tuple(JOINT_UNITS), help="units of --joints (default rad)"
+    )
+    p.add_argument(
+        "--joints-out", metavar="FILE",
+        help="with --urdf or --arm: also write the proposed poses' joint angles (csv, radians)",
+    )  # fmt: skip
+    p.add_argument(
         "--distance", type=_floats(2, "--distance"), default=(0.3, 0.8), metavar="MIN,MAX",
         help="camera-target distance range, metres (0.3,0.8)",
     )  # fmt: skip
@@ -122,9 +150,13 @@ def run(args: argparse.Namespace) -> int:
     from handeye import io
     from handeye.planning import ViewConstraints, nominal_geometry, plan
 
+    arm = _arm(args)
     if args.output:
         io.pose_format(args.output)
-        check_outputs([("-o", args.output)], [args.robot, args.camera, args.bag])
+    check_outputs(
+        [("-o", args.output), ("--joints-out", args.joints_out)],
+        [args.robot, args.camera, args.bag, args.joints, args.urdf],
+    )
     box = args.workspace
     constraints = ViewConstraints(
         distance_m=args.distance,
@@ -138,7 +170,7 @@ def run(args: argparse.Namespace) -> int:
         criterion=args.criterion,
         exchange=args.exchange,
         edges=args.edges,
-        feasible=_feasible(args),
+        inverse=None if arm is None else _inverse(arm, args.seed),
         constraints=constraints,
         target=args.target_sigma,
         candidates=args.candidates,
@@ -147,8 +179,16 @@ def run(args: argparse.Namespace) -> int:
     if args.robot or args.camera or args.bag:
         if args.fixed_at is not None:
             raise InputError("--fixed-at is for a first plan, without --robot/--camera")
-        inputs = read_inputs(args)
-        result = plan(inputs.T_base_gripper, inputs.T_cam_target, setup=args.setup, **common)
+        chain = None if args.joints is None else arm.chain()
+        inputs = read_inputs(args, chain)
+        result = plan(
+            inputs.T_base_gripper,
+            inputs.T_cam_target,
+            setup=args.setup,
+            kinematics=chain,
+            joints=inputs.joints,
+            **common,
+        )
     else:
         X, Y = nominal_geometry(args.setup)
         if args.fixed_at is not None:
@@ -159,28 +199,62 @@ def run(args: argparse.Namespace) -> int:
         n = len(result.T_base_gripper)  # tum needs stamps: the order, 0, 1, ...
         stamps = np.arange(n, dtype=np.float64) if io.pose_format(args.output) == "tum" else None
         io.write_poses(args.output, result.T_base_gripper, stamps=stamps)
+    if args.joints_out:
+        assert arm is not None and result.joints is not None
+        io.write_joints(args.joints_out, arm.chain().joint_names, result.joints)
     if args.json:
         out = result.to_dict()
         out["output"] = args.output
         sys.stdout.write(_json(out))
     else:
         print(result)
-        if args.output:
-            print(f"  wrote {args.output}")
+        for path in (args.output, args.joints_out):
+            if path:
+                print(f"  wrote {path}")
     return 0
 
 
-def _feasible(args: argparse.Namespace) -> Any:
-    """The arm's reachability from ``--urdf`` (None without it)."""
-    if args.urdf is None:
-        if args.tip or args.base:
-            raise InputError("--tip and --base go with --urdf FILE")
-        return None
-    if not args.tip:
+def _arm(args: argparse.Namespace) -> Any:
+    """The arm of ``--urdf FILE --tip LINK`` or ``--arm NAME`` (None without either), after the
+    usage checks of the joint options."""
+    if args.urdf and args.arm:
+        raise InputError("give --urdf FILE --tip LINK or --arm NAME, not both")
+    if args.urdf is None and (args.tip or args.base):
+        raise InputError("--tip and --base go with --urdf FILE")
+    if args.urdf is not None and not args.tip:
         raise InputError("--urdf needs --tip LINK: the link whose poses the robot reports")
-    from handeye.sim.urdf import load_urdf, reachable
+    if args.joint_units and not args.joints:
+        raise InputError("--joint-units applies to joint readings: give --joints FILE")
+    if args.joints and not (args.urdf or args.arm):
+        raise InputError(
+            f"--joints {args.joints} needs the robot's kinematics: --urdf FILE --tip LINK or "
+            "--arm NAME"
+        )
+    if args.joints and not (args.robot or args.camera):
+        raise InputError("--joints are the recorded poses' readings: give --robot and --camera")
+    if args.joints and args.bag:
+        raise InputError("--joints: not with --bag; give --robot FILE --camera FILE")
+    if args.joints_out and not (args.urdf or args.arm):
+        raise InputError("--joints-out needs the arm's inverse kinematics: --urdf or --arm")
+    if args.urdf:
+        from handeye.sim.urdf import load_urdf
 
-    return reachable(load_urdf(args.urdf, args.tip, args.base), rng=args.seed)
+        return load_urdf(args.urdf, args.tip, args.base)
+    if args.arm:
+        from handeye.sim.arms import get_arm
+
+        return get_arm(args.arm)
+    return None
+
+
+def _inverse(arm: Any, seed: int) -> Any:
+    """The arm's inverse kinematics as :func:`handeye.plan`'s ``inverse`` (the joints and
+    whether each pose is reached within the joint limits, :func:`handeye.sim.arms.inverse`),
+    seeded as ``handeye.sim.urdf.reachable``."""
+    from handeye.sim.arms import inverse
+
+    gen = np.random.default_rng(seed)
+    return lambda G: inverse(arm, G, rng=gen, restarts=4)
 
 
 def _json(value: dict[str, Any]) -> str:
