@@ -359,7 +359,13 @@ def trial_bound(task: tuple) -> dict | None:
         G_pool, C_pool, q_pool, other = random_pool(arm, seed, cal)
         if len(G_pool) < N_RANDOM:
             return None
-        F = design.factors(G_pool, C_pool, q_pool)
+        F_pool = design.factors(G_pool, C_pool, q_pool)
+        # the planner's own candidates (its generators, as plan() draws and solves them)
+        ik = np.random.default_rng(seed)
+        solved = _Solved(lambda G, ik=ik: inverse(arm, G, rng=ik), arm.dof)
+        G_c, C_c = _candidates(2000, np.random.default_rng(seed), CONSTRAINTS, design.X,
+                               design.Y, design.setup, design.recorded, solved)  # fmt: skip
+        F = design.factors(G_c, C_c, solved.joints)
         gen = np.random.default_rng(seed)
         p = handeye.plan(calibration=cal, kinematics=chain if links else None,
                          joints=data.joint_readings if links else None,
@@ -368,7 +374,7 @@ def trial_bound(task: tuple) -> dict | None:
                          edges=edges, rng=seed)  # fmt: skip
         Fp = design.factors(p.T_base_gripper, p.T_cam_target, p.joints)
         idx = other.choice(len(G_pool), N_RANDOM, replace=False)
-        M_rand = design.M0 + np.einsum("mpk,mqk->pq", F[idx], F[idx])
+        M_rand = design.M0 + np.einsum("mpk,mqk->pq", F_pool[idx], F_pool[idx])
         M_plan = design.M0 + np.einsum("mpk,mqk->pq", Fp, Fp)
         for name, part in PARTS:
             bound, value, _ = relaxation_bound(design.M0, F, N_PLANNED, part)
@@ -385,9 +391,10 @@ def report_bound(rows: list[dict], asked: int) -> None:
 
     print(f"\n{len(rows)} of {asked} rigs: the predicted trace of X's covariance (rotation, "
           "translation) after 5 recorded + 10 poses: the lower bound over every design of 10 of "
-          "the candidates (the convex relaxation, certified by the Frank-Wolfe gap), the greedy "
-          "D-optimal design, against 5 + 30 random candidates; the square roots (1-sigma as "
-          "the norm over the axes) in the medians.\n")  # fmt: skip
+          "the planner's candidates (the convex relaxation, certified by the Frank-Wolfe gap), "
+          "the planner's greedy D-optimal design on them, against 5 + 30 random candidates (the "
+          "random designs' own draw of 2000 views); the square roots (1-sigma as the norm over "
+          "the axes) in the medians.\n")  # fmt: skip
     print(
         "| model | part | median sqrt(bound) | median sqrt(relaxed optimum) | median sqrt(greedy "
         "D, 10) | median sqrt(random 30) | bound / random 30, median | rigs where even the "

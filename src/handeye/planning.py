@@ -40,6 +40,28 @@ the candidate best given the others while that improves the criterion. Optimal d
 the boundary of the design space, so a fraction ``edges`` of the candidates may be drawn on the
 constraints' edges (the largest tilt, the nearest or farthest distance, the roll limit).
 
+The link model (``kinematics=``, ``joints=``, ``inverse=``; :func:`design_model`). A real
+arm's errors are mostly its links' (joint offsets, link lengths, twists): a bias for a rig that
+white pose noise does not describe. With the chain and the recorded poses' joint readings the
+model is that of :class:`~handeye.estimation.kinematics.LinkProblem`, ``theta = (X, Y, E)``
+with ``E`` the inner link errors, reduced to the complement of its gauge (the directions X and
+Y absorb), whose rows are the camera residuals at the chain's flange pose ``G(q_i; E)``,
+whitened by the camera-side levels, and the prior's rows on ``E``:
+:func:`~handeye.estimation.kinematics.link_information` gives ``F_i`` (the problem's own
+Jacobian) and the prior's information ``P``, so that ``M = P + sum_i F_i F_i^T`` is the link
+fit's reduced system and ``[M^-1]_{(X,Y)}`` its covariance, the link errors marginalised. The
+prior's sizes are those the calibration's link model estimated (its ``robot_model`` record),
+else :data:`~handeye.estimation.kinematics.PRIOR_START`; the camera-side levels are the pose
+model's noise carried to the camera residual (:func:`_camera_levels`). Each candidate's joints
+come from the ``inverse`` kinematics (which also filters the poses it reaches), and the
+criteria act on the marginal of X and Y: ``"D"`` is then the ``log det`` of their marginal
+covariance (Woodbury update of ``M^-1``), the others as above.
+
+The best any design can do (:func:`relaxation_bound`): the continuous relaxation of A-optimal
+design, weights ``0 <= w_i <= 1`` summing to N on the candidates, is a convex problem whose
+minimum is below the trace of every N-pose design's covariance; Frank-Wolfe's gap certifies a
+lower bound (docs/benchmarks.md compares it with random designs).
+
 Greedy selection is not the exact optimum of the subset problem (NP-hard), but ``log det`` is
 submodular, so the greedy design is within ``1 - 1/e`` of the optimal gain; docs/benchmarks.md
 measures it against random poses. Before the first pose the information is singular: a weak
