@@ -385,20 +385,20 @@ def trial_bound(task: tuple) -> dict | None:
     return row
 
 
-def report_bound(rows: list[dict], asked: int) -> None:
+def report_bound(rows: list[dict], asked: int, criterion: str = "D") -> None:
     def col(key: str) -> np.ndarray:
         return np.array([r[key] for r in rows])
 
     print(f"\n{len(rows)} of {asked} rigs: the predicted trace of X's covariance (rotation, "
           "translation) after 5 recorded + 10 poses: the lower bound over every design of 10 of "
           "the planner's candidates (the convex relaxation, certified by the Frank-Wolfe gap), "
-          "the planner's greedy D-optimal design on them, against 5 + 30 random candidates (the "
-          "random designs' own draw of 2000 views); the square roots (1-sigma as the norm over "
-          "the axes) in the medians.\n")  # fmt: skip
+          f"the planner's greedy design ({criterion}) on them, against 5 + 30 random candidates "
+          "(the random designs' own draw of 2000 views); the square roots (1-sigma as the norm "
+          "over the axes) in the medians.\n")  # fmt: skip
     print(
         "| model | part | median sqrt(bound) | median sqrt(relaxed optimum) | median sqrt(greedy "
-        "D, 10) | median sqrt(random 30) | bound / random 30, median | rigs where even the "
-        "bound is above random 30 | greedy / bound, median | rigs where greedy < bound |"
+        f"{criterion}, 10) | median sqrt(random 30) | bound / random 30, median | rigs where "
+        "even the bound is above random 30 | greedy / bound, median | rigs where greedy < bound |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|")
     for model in ("poses", "links"):
@@ -522,7 +522,7 @@ def main() -> None:
     print(f"\nArm errors: {args.errors} ({ERRORS[args.errors]}); criterion {args.criterion}, "
           f"exchange {args.exchange}, edges {args.edges}; model {args.model}.")  # fmt: skip
     if args.bound:
-        report_bound(rows, rigs)
+        report_bound(rows, rigs, args.criterion)
     elif args.model == "links":
         report_links(rows, rigs, draws)
     else:
