@@ -21,8 +21,20 @@ against the EFFECTIVE truth ``X_eff = R X`` (``ArmData.effective_X``: the part `
 error that is a constant transform in the flange frame, absorbed by X whatever the method); the
 prediction is of the effective X by construction, the model cannot see ``R``.
 
+``--model links``: the same rigs with the joint readings everywhere: the 5 recorded poses
+calibrated with them (``robot_model="auto"``), the planner on the link model (``kinematics=``,
+``joints=``, ``inverse=``: the information of X, Y and the inner link errors, marginalised),
+and every Monte Carlo draw calibrated with its readings by ``robot_model="auto"`` and
+``"links"``; the measured 1-sigma against the effective truth, for both.
+
+``--bound``: instead of the Monte Carlo, per rig and for both models, a lower bound on the
+predicted trace of X's covariance (rotation, translation) over every design of 10 of the
+planner's candidates (``handeye.planning.relaxation_bound``, the convex relaxation of
+A-optimal design), against the predicted trace of 30 random candidates and of the greedy
+design.
+
 Run: ``PYTHONPATH=src python benchmarks/planning.py [--rigs N] [--draws K] [--processes P]
-[--smoke]``.
+[--model poses|links] [--bound] [--smoke]``.
 """
 
 from __future__ import annotations
