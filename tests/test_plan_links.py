@@ -221,3 +221,11 @@ def test_the_link_model_benchmark_runs():
         "planning.py", "--smoke", "--model", "links", "--no-exchange", "--edges", "0"
     )
     assert "predicted (link model) / measured" in out and "Planner time" in out, out
+
+
+def test_the_bound_benchmark_runs():
+    from test_benchmarks import run_benchmark
+
+    out = run_benchmark("planning.py", "--smoke", "--bound", "--no-exchange", "--edges", "0")
+    assert "rigs where even the bound is above random 30" in out, out
+    assert "| links | translation (mm) |" in out, out
