@@ -471,9 +471,10 @@ def design_model(
 ) -> DesignModel:
     """The model :func:`plan` designs on (its parameters as :func:`plan`'s): the pose model, or
     with ``kinematics`` the link model, its information of the recorded poses evaluated at the
-    calibration's X, Y and link errors, with the prior sizes and camera levels the calibration's
-    link model estimated (``joints``: the recorded poses' readings; poses are calibrated with
-    them, ``robot_model="auto"``), or ``link_prior`` (rad, rad, m) when given."""
+    calibration's X, Y and link errors, with the prior sizes the calibration's link model
+    estimated (``joints``: the recorded poses' readings; poses are calibrated with them,
+    ``robot_model="auto"``), or ``link_prior`` (rad, rad, m) when given, and the camera-side
+    levels of the pose model's noise (:func:`_link_sizes`)."""
     if kinematics is None:
         if joints is not None:
             raise InputError("joints= goes with kinematics= (the robot's chain, handeye.Chain)")
