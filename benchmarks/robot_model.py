@@ -62,6 +62,27 @@ OURS = ("auto", "joints", "links")
 TRUTHS = ("physical", "effective")
 
 
+#: The intervals of the ``joints`` result compared (coverage of ``X_eff``): as reported; as
+#: before the link errors' share (``current``); the linearised covariance plus the share; the
+#: link model's covariance (of the ``links`` run) about the chosen X.
+INTERVALS = ("reported", "current", "linearised + share", "links' covariance")
+
+
+def interval_variants(cal: Any, links: Any, truth: np.ndarray) -> dict[str, bool]:
+    """Whether each interval of :data:`INTERVALS` of ``cal`` (the joints run) holds ``truth``."""
+    u = cal.uncertainty
+    e = tangent_error(cal.X, truth)
+    base = u.linearised_X if u.kind == "linearised" else u.jackknife_X
+    share = u.link_X if u.link_X is not None else np.zeros((6, 6))
+    covs = {
+        "reported": cal.covariance_X,
+        "current": base,
+        "linearised + share": u.linearised_X + share,
+        "links' covariance": links.covariance_X,
+    }
+    return {k: bool(float(e @ np.linalg.pinv(c) @ e) <= CHI2_6_95) for k, c in covs.items()}
+
+
 def run_set(task: tuple[str, str, int, str, int]) -> dict[str, Any]:
     """One set: the errors of every method against both truths, ours' coverage and choice."""
     arm, setup, n, level_name, seed = task
@@ -84,9 +105,12 @@ def run_set(task: tuple[str, str, int, str, int]) -> dict[str, Any]:
         if name == "joints":
             out["seconds"] = time.perf_counter() - start
             out["chosen"] = cal.robot_model.chosen if cal.robot_model else None
+            joints_cal = cal
         estimates[name] = cal.X
         e = tangent_error(cal.X, d.effective_X)
         out["inside"][name] = float(e @ np.linalg.pinv(cal.covariance_X) @ e) <= CHI2_6_95
+        if name == "links" and "joints" in estimates and np.all(np.isfinite(estimates["joints"])):
+            out["variants"] = interval_variants(joints_cal, cal, d.effective_X)
     for name, X in opencv_all(d.T_base_gripper, d.T_cam_target, setup).items():
         estimates[f"OpenCV {name}"] = X
     out["errors"] = {
@@ -137,6 +161,28 @@ def table(cells: list[tuple[tuple[str, str, int], list[dict[str, Any]]]], level:
             )
     lo, hi = COVERAGE
     print(f"\nCoverage target {100 * lo:.0f}-{100 * hi:.0f}% (of the effective truth).")
+    intervals(cells)
+
+
+def intervals(cells: list[tuple[tuple[str, str, int], list[dict[str, Any]]]]) -> None:
+    """The coverage of ``X_eff`` by each interval of the joints result (:data:`INTERVALS`), over
+    all sets and over the sets where the poses as reported were chosen."""
+    print("\n### The interval of the joints result: 95% ellipsoid holds X_eff (%)\n")
+    head = " | ".join(INTERVALS)
+    print(f"| arm | setup | poses | poses chosen | all sets: {head} | poses chosen: {head} |")
+    print("|---|---|---:|---:|" + "---:|" * (2 * len(INTERVALS)))
+    for (arm, setup, n), results in cells:
+        rows = [r for r in results if "variants" in r]
+        chosen = [r for r in rows if r["chosen"] == "poses"]
+
+        def share(subset: list[dict[str, Any]]) -> str:
+            if not subset:
+                return " | ".join("-" for _ in INTERVALS)
+            return " | ".join(
+                f"{100 * np.mean([r['variants'][k] for r in subset]):.1f}" for k in INTERVALS
+            )
+
+        print(f"| {arm} | {setup} | {n} | {len(chosen)} | {share(rows)} | {share(chosen)} |")
 
 
 def main() -> int:

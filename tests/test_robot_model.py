@@ -11,8 +11,15 @@ import numpy as np
 import pytest
 
 import handeye
-from handeye.estimation.engine import State, retract
-from handeye.estimation.kinematics import Chain, LinkProblem, choose_robot_model
+from handeye.estimation.engine import SE3Block, State, least_squares, retract
+from handeye.estimation.kinematics import (
+    Chain,
+    LinkProblem,
+    RobotModelChoice,
+    choose_robot_model,
+    gauge_projector,
+    pose_sensitivity,
+)
 from handeye.geometry import (
     matrix_from_rotvec,
     rotvec_from_matrix,
@@ -20,6 +27,7 @@ from handeye.geometry import (
     transform_from,
     transform_inverse,
 )
+from handeye.robot_model import link_share
 from handeye.sim.arms import ARMS
 from handeye.sim.trajectories import add_noise
 
@@ -278,3 +286,79 @@ def test_rotation_with_z_is_a_rotation_about_the_axis(axis: list[float]) -> None
     np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-15)
     assert np.isclose(np.linalg.det(R), 1.0)
     np.testing.assert_allclose(R[:, 2], np.array(axis) / np.linalg.norm(axis), atol=1e-15)
+
+
+class _LevelsHeld(LinkProblem):
+    """The pose fit with its camera levels held (the sensitivity is that of a fixed weighting)."""
+
+    def update_noise(self, *args: object) -> float:
+        return 0.0
+
+
+def _left_tangent(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """(a, b) with ``A = (exp([a]) R_B, t_B + b)``: the engine's SE(3) step."""
+    return np.r_[rotvec_from_matrix(A[:3, :3] @ B[:3, :3].T), A[:3, 3] - B[:3, 3]]
+
+
+@pytest.mark.parametrize("setup", SETUPS)
+def test_pose_sensitivity_matches_refits_under_perturbed_links(setup: str) -> None:
+    """``pose_sensitivity`` against central differences of the pose fit (links nominal, camera
+    levels held) refitted on a chain whose inner links are off by +-h in each direction."""
+    d = rig("ur5e", 15, setup, 4)
+    chain, k = d["chain"], d["chain"].dof - 1
+    levels = (float(np.radians(0.05)), 5e-4)
+
+    def fit(links: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        problem = _LevelsHeld(Chain(links, chain.axes), d["q"], d["C"], setup, levels, None)
+        X, Y = least_squares(problem, State((d["X"], d["Y"]))).state.globals
+        return X, Y
+
+    X0, Y0 = fit(chain.links)
+    G = pose_sensitivity(chain, d["q"], d["C"], setup, X0, Y0, levels)
+    assert G.shape == (12, 6 * k)
+    blocks, origin, h = tuple(SE3Block() for _ in range(k)), State(tuple([np.eye(4)] * k)), 1e-6
+    numeric = np.zeros_like(G)
+    for c in range(6 * k):
+        moved = []
+        for sign in (1.0, -1.0):
+            step = np.zeros(6 * k)
+            step[c] = sign * h
+            E = np.array(retract(blocks, origin, step, None).globals)
+            links = chain.links.copy()
+            links[1 : chain.dof] = links[1 : chain.dof] @ E
+            moved.append(fit(links))
+        (Xp, Yp), (Xm, Ym) = moved
+        numeric[:, c] = np.r_[_left_tangent(Xp, Xm), _left_tangent(Yp, Ym)] / (2 * h)
+    assert np.max(np.abs(numeric - G)) < 2e-3 * np.max(np.abs(G))
+
+
+def test_link_share_is_zero_without_link_errors_and_adds_to_the_pose_interval() -> None:
+    """The share ``G Sigma_E G^T`` of the poses as reported: zero (the pose covariance
+    itself) for a prior of size 0; otherwise what ``calibrate`` adds, under ``auto``, to the
+    pose model's covariance when it keeps the poses; positive semi-definite, and off the
+    directions X and Y absorb (the gauge)."""
+    d = rig("iiwa14", 20, "eye-in-hand", 101, link_deg=0.0, link_mm=0.0, reading_deg=0.01)
+    plain = handeye.calibrate(d["G"], d["C"])
+    m = plain.noise.model
+    levels = (m.camera_rotation, m.camera_translation)
+    choice = choose_robot_model(d["chain"], d["q"], d["C"], "eye-in-hand", plain.X, plain.Y, levels)
+    zero = RobotModelChoice(
+        {**choice.fits, "links": replace(choice.fits["links"], prior=(0.0, 0.0, 0.0))}, "poses", ""
+    )
+    share, sigma, _ = link_share(d["chain"], d["q"], d["C"], "eye-in-hand", zero, "poses")
+    assert np.all(share == 0.0) and np.all(sigma == 0.0)
+    assert plain.uncertainty is not None
+    base = plain.uncertainty.reported
+    same = plain.uncertainty.with_link_errors(share, "none").reported
+    np.testing.assert_array_equal(same[0], base[0])
+    share, sigma, _ = link_share(d["chain"], d["q"], d["C"], "eye-in-hand", choice, "poses")
+    assert np.min(np.linalg.eigvalsh(share)) > -1e-12 * np.max(np.abs(share))
+    np.testing.assert_allclose(sigma @ gauge_projector(d["chain"]), sigma, atol=1e-18)
+    cal = handeye.calibrate(d["G"], d["C"], joints=d["q"], kinematics=d["chain"])
+    record = cal.robot_model
+    assert record is not None and record.link_share is not None
+    assert record.chosen == "poses" and record.link_share_included  # the links are exact
+    np.testing.assert_allclose(cal.covariance_X, base[0] + record.link_share[:6, :6])
+    assert cal.uncertainty is not None and "link errors" in (cal.uncertainty.note or "")
+    out = cal.to_dict()["robot_model"]["link_share"]
+    assert out["included"] and len(out["X"]["std_translation_mm"]) == 3

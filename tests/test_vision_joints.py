@@ -169,3 +169,57 @@ def test_cli_images_with_joints_end_to_end(rendered, results, tmp_path: Path, ca
     assert main([*argv, "--no-cache", "--quiet"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "(image 2; joints:" in err, err
+
+
+def test_the_link_errors_share_is_in_the_interval(rendered, results) -> None:
+    """The refinement on the corners holds the link errors at their pose-level estimate: the
+    interval of X gets their share ``G_img C_E G_img^T``, with ``G_img`` (the corner
+    refinement's sensitivity to the link errors, from its normal equations) checked against
+    refits of the corners under perturbed link errors (noise levels held), in a few
+    directions."""
+    import copy
+
+    from handeye.estimation.engine import SE3Block, State, least_squares, retract
+    from handeye.geometry import rotvec_from_matrix
+    from handeye.robot_model import corner_sensitivity
+
+    rs, _ = rendered
+    cal = results["auto"]
+    record, fit, u = cal.robot_model, cal.fit, cal.calibration.uncertainty
+    assert record is not None and record.errors is not None and fit is not None and u is not None
+    assert record.link_share is not None and record.link_share_included
+    assert record.errors_covariance is not None
+    base = u.linearised_X if u.kind == "linearised" else u.jackknife_X
+    np.testing.assert_allclose(cal.covariance_X, base + record.link_share[:6, :6])
+    # the share is a real part of the interval here: the camera is nearly exact
+    assert np.trace(record.link_share[3:6, 3:6]) > 0.2 * np.trace(cal.covariance_X[3:6, 3:6])
+    assert "link errors" in (u.note or "")
+    assert cal.to_dict()["robot_model"]["link_share"]["included"] is True
+    chain = ARMS["ur5e"].chain()
+    q = rs.data.joint_readings[[i for i, r in enumerate(cal.images) if r.used]]
+    G = corner_sensitivity(fit, chain, q, record.errors)
+    k, h = chain.dof - 1, 1e-6
+    blocks, origin = tuple(SE3Block() for _ in range(k)), State(tuple(record.errors))
+    problem, sol = fit.problem, fit.solution
+    assert problem is not None and sol is not None
+
+    def refit(E: np.ndarray) -> np.ndarray:
+        held = copy.copy(problem)
+        held.estimate_pixels = held.estimate_robot = False
+        held.sigma = problem.sigma.copy()
+        if held.adjust_robot:
+            held.Gt, state = chain.forward(q, E), sol.state
+        else:
+            state = State(sol.state.globals, chain.forward(q, E))
+        X = least_squares(held, state, tolerance=1e-14).state.globals[0]
+        return np.asarray(X)
+
+    for c in (0, 4, 9, 14, 21, 27):  # rotations and translations of several links
+        moved = []
+        for sign in (1.0, -1.0):
+            step = np.zeros(6 * k)
+            step[c] = sign * h
+            moved.append(refit(np.array(retract(blocks, origin, step, None).globals)))
+        Xp, Xm = moved
+        numeric = np.r_[rotvec_from_matrix(Xp[:3, :3] @ Xm[:3, :3].T), Xp[:3, 3] - Xm[:3, 3]]
+        np.testing.assert_allclose(numeric / (2 * h), G[:6, c], atol=2e-3 * np.abs(G).max())

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal, cast
 
 import numpy as np
@@ -238,7 +238,12 @@ class Uncertainty:
     ``"images"``), which holds whatever the noise, with the linearised one (the inverse
     information, right when the noise model is): ``statistic = tr(S C_jack) / p`` over the ``p``
     determined directions, 1 in expectation when the model holds; the model is ``adequate`` while
-    the statistic is within ``bound``. ``linearised_*`` and ``jackknife_*`` are both kept (6, 6)."""
+    the statistic is within ``bound``. ``linearised_*`` and ``jackknife_*`` are both kept (6, 6).
+
+    ``link_X``, ``link_Y`` (6, 6 each; None without them): the share of the robot's link errors
+    that the fit held fixed (``G Sigma_E G^T``, :mod:`handeye.robot_model`), added to the
+    covariances of the ``kind`` in :attr:`reported`; their 1-sigma are in the JSON's
+    ``robot_model.link_share``."""
 
     kind: UncertaintyKind
     over: str
@@ -250,6 +255,8 @@ class Uncertainty:
     jackknife_X: Array | None = None
     jackknife_Y: Array | None = None
     note: str | None = None
+    link_X: Array | None = None
+    link_Y: Array | None = None
 
     @property
     def adequate(self) -> bool:
@@ -257,10 +264,30 @@ class Uncertainty:
 
     @property
     def reported(self) -> tuple[Array | None, Array | None]:
-        """The covariances of X and Y of the ``kind`` reported (6, 6 each)."""
-        if self.kind == "linearised":
-            return self.linearised_X, self.linearised_Y
-        return self.jackknife_X, self.jackknife_Y
+        """The covariances of X and Y of the ``kind`` reported (6, 6 each), with the link
+        errors' share when there is one."""
+        pair = (
+            (self.linearised_X, self.linearised_Y)
+            if self.kind == "linearised"
+            else (self.jackknife_X, self.jackknife_Y)
+        )
+        if self.link_X is None or self.link_Y is None:
+            return pair
+        X, Y = pair
+        return (
+            None if X is None else X + self.link_X,
+            None if Y is None else Y + self.link_Y,
+        )
+
+    def with_link_errors(self, share: Array, note: str) -> Uncertainty:
+        """This record with the link errors' share ``share`` (12, 12) of (X, Y) added to what
+        it reports, and ``note`` (why) appended to its note."""
+        return replace(
+            self,
+            link_X=share[0:6, 0:6],
+            link_Y=share[6:12, 6:12],
+            note=f"{self.note}; {note}" if self.note else note,
+        )
 
     @classmethod
     def over_poses(
@@ -418,7 +445,15 @@ class RobotModel:
     error of that difference) and the camera levels its fit estimated; ``link_errors`` the
     chosen fit's error of each inner link (rotation vector, degrees; translation, mm), empty
     for ``"poses"``, and ``errors`` the same as transforms ``E_i`` (n - 1, 4, 4) (not in the
-    JSON; None for ``"poses"``)."""
+    JSON; None for ``"poses"``).
+
+    The link errors' share of the interval of (X, Y): ``errors_covariance`` (6 (n - 1) square,
+    not in the JSON) the covariance of the link errors the result holds fixed (the link fit's
+    for its estimate, the prior's for the nominal links), ``link_share`` (12, 12) what they add
+    to the covariance of (X, Y) (``G Sigma_E G^T``, ``G`` the result's sensitivity to them), or,
+    for the link model at the pose level, what marginalising them added; its ``source`` and
+    whether it is ``included`` in the reported covariance (JSON ``link_share``: the 1-sigma of
+    X and Y it accounts for, ``source``, ``included``)."""
 
     chain: str
     joint_names: tuple[str, ...]
@@ -429,6 +464,10 @@ class RobotModel:
     candidates: tuple[Mapping[str, Any], ...]
     link_errors: tuple[Mapping[str, Any], ...] = ()
     errors: Array | None = field(default=None, repr=False)
+    errors_covariance: Array | None = field(default=None, repr=False)
+    link_share: Array | None = field(default=None, repr=False)
+    link_share_source: str | None = None
+    link_share_included: bool = False
 
     def summary(self) -> str:
         """One line: the model chosen (with the prior's size for the link model) and why."""
@@ -454,6 +493,19 @@ class RobotModel:
                     "held_out": {"over": "poses", "n": self.n},
                     "candidates": [dict(c) for c in self.candidates],
                     "link_errors": [dict(e) for e in self.link_errors],
+                    **self._share(),
                 }
             ),
         )
+
+    def _share(self) -> dict[str, Any]:
+        if self.link_share is None:
+            return {}
+        cov = self.link_share
+        return {
+            "link_share": {
+                **_sigmas(cov[0:6, 0:6], cov[6:12, 6:12]),
+                "source": self.link_share_source,
+                "included": self.link_share_included,
+            }
+        }

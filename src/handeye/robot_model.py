@@ -19,6 +19,7 @@ in the flange frame (or the base frame) stays in X (Y): no data can tell it from
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
@@ -29,12 +30,24 @@ from numpy.typing import NDArray
 
 from handeye.diagnostics import pose_residuals
 from handeye.errors import InputError
+from handeye.estimation.engine import (
+    Evaluation,
+    SE3Block,
+    State,
+    normal_equations,
+    retract,
+    solve_reduced,
+)
 from handeye.estimation.kinematics import (
     Chain,
     LinkFit,
     RobotModelChoice,
     choose_robot_model,
+    link_covariance,
+    pose_sensitivity,
+    prior_covariance,
 )
+from handeye.estimation.reprojection import CornerProblem, ReprojectionFit
 from handeye.geometry import rotation_distance, rotvec_from_matrix, translation_distance
 from handeye.records import Refinement, RobotModel, Uncertainty
 from handeye.result import Calibration
@@ -46,6 +59,9 @@ __all__ = [
     "check_forward_kinematics",
     "check_kinematics",
     "check_robot_model",
+    "corner_sensitivity",
+    "link_share",
+    "with_corner_link_share",
     "with_robot_model",
 ]
 
@@ -146,6 +162,43 @@ def _chosen(choice: RobotModelChoice, mode: str) -> tuple[str, str]:
     return mode, f"robot_model={mode!r}, as asked"
 
 
+#: The note of a result whose interval has the link errors' share added.
+SHARE_NOTE = (
+    "the reported 1-sigma include the share of the robot's link errors, held at {held} in the "
+    "fit ({source})"
+)
+
+
+def link_share(
+    chain: Chain,
+    joints: Array,
+    T_cam_target: Array,
+    setup: str,
+    choice: RobotModelChoice,
+    chosen: str,
+) -> tuple[Array, Array, str]:
+    r"""The link errors' share of the covariance of the chosen fit's (X, Y) (12, 12), the
+    covariance ``Sigma_E`` of the link errors it holds fixed, and where that comes from.
+
+    A fit that holds the link errors at ``E_0`` has ``x(E) ~ x(E_0) + G (E - E_0)``, ``G`` its
+    sensitivity (:func:`~handeye.estimation.kinematics.pose_sensitivity`): errors of covariance
+    ``Sigma_E`` add ``G Sigma_E G^T``. For the poses as reported (``E_0 = I``), ``Sigma_E`` is
+    the link model's prior at its estimated (empirical-Bayes) sizes, off the directions X and Y
+    absorb (:func:`~handeye.estimation.kinematics.prior_covariance`); for the link model, the
+    covariance of its estimate (:func:`~handeye.estimation.kinematics.link_covariance`), and the
+    share is what marginalising them already added to its covariance (exactly, to first
+    order)."""
+    fit, links = choice.fits[chosen], choice.fits["links"]
+    if chosen == "poses":
+        assert links.prior is not None
+        sigma, source = prior_covariance(chain, links.prior), "the link model's prior"
+    else:
+        sigma = link_covariance(chain, joints, T_cam_target, setup, fit)
+        source = "the link model's estimate"
+    G = pose_sensitivity(chain, joints, T_cam_target, setup, fit.X, fit.Y, fit.levels, fit.errors)
+    return G @ sigma @ G.T, sigma, source
+
+
 def _record(chain: Chain, choice: RobotModelChoice, mode: str, chosen: str, why: str) -> RobotModel:
     candidates = []
     for name, fit in choice.fits.items():
@@ -206,9 +259,25 @@ def with_robot_model(
         (m.camera_rotation, m.camera_translation),
     )
     chosen, why = _chosen(choice, mode)
-    record = _record(chain, choice, mode, chosen, why)
+    share, sigma, source = link_share(
+        chain, joints[inl], cal.T_cam_target[inl], cal.setup, choice, chosen
+    )
+    record = replace(
+        _record(chain, choice, mode, chosen, why),
+        errors_covariance=sigma,
+        link_share=share,
+        link_share_source=source,
+        link_share_included=mode != "poses",
+    )
     if chosen == "poses":
-        return replace(cal, robot_model=record)
+        if mode == "poses" or cal.uncertainty is None:  # as asked: auto's result, bit for bit
+            return replace(cal, robot_model=record)
+        held = SHARE_NOTE.format(held="the nominal links", source=source)
+        uncertainty = cal.uncertainty.with_link_errors(share, held)
+        cov_X, cov_Y = uncertainty.reported
+        return replace(
+            cal, covariance_X=cov_X, covariance_Y=cov_Y, uncertainty=uncertainty, robot_model=record
+        )
     fit = choice.fits[chosen]
     uncertainty = Uncertainty.over_poses(
         fit.information, fit.covariance, fit.leave_one_out, floored=FLOORED
@@ -228,3 +297,78 @@ def with_robot_model(
         uncertainty=uncertainty,
         robot_model=record,
     )
+
+
+# --------------------------------------------------------------------------------------------
+# images: the link errors' share of the interval of the refinement on the corners
+
+#: The step of the link errors (rad, m) of the central differences of the corner rows.
+CORNER_STEP = 1e-6
+
+
+def _corner_rows(problem: CornerProblem, state: State, G: Array) -> Evaluation:
+    """The corner problem's rows at ``state`` with the robot poses ``G``: the robot measurements
+    (the priors of the true gripper poses) when the robot is adjusted, else the poses the
+    corners are projected through."""
+    if problem.adjust_robot:
+        moved = copy.copy(problem)
+        moved.Gt = G
+        return moved.evaluate(state)
+    return problem.evaluate(State(state.globals, G))
+
+
+def corner_sensitivity(
+    fit: ReprojectionFit, chain: Chain, joints: Array, errors: Array | None
+) -> Array:
+    r"""How the refinement on the corners' ``(X, Y)`` moves with the link errors of the robot
+    poses it took, ``chain.forward(joints, errors)`` (None: the nominal links): (12,
+    6 (dof - 1)) ``dx / dE = -S^{-1} J^T W dr / dE``, ``S`` the refinement's reduced normal
+    equations at its optimum (the intrinsics, board scale and true gripper poses it estimates
+    eliminated or solved with X and Y), ``J^T W`` its Jacobian and weights there, and ``dr / dE``
+    the rows' derivative by central differences in each link error direction (step
+    :data:`CORNER_STEP`; a loop over the link parameters, each one evaluation of the corners)."""
+    problem, sol = fit.problem, fit.solution
+    if problem is None or sol is None:
+        raise ValueError("the refinement's problem and solution are needed")
+    k = chain.dof - 1
+    E0 = np.broadcast_to(np.eye(4), (k, 4, 4)) if errors is None else errors
+    blocks, origin = tuple(SE3Block() for _ in range(k)), State(tuple(E0))
+    lin = problem.linearize(sol.state, sol.evaluation)
+    out = np.zeros((len(sol.reduced.S), 6 * k))
+    for c in range(6 * k):
+        rows = []
+        for sign in (1.0, -1.0):
+            delta = np.zeros(6 * k)
+            delta[c] = sign * CORNER_STEP
+            E = np.array(retract(blocks, origin, delta, None).globals)
+            rows.append(_corner_rows(problem, sol.state, chain.forward(joints, E)))
+        plus, minus = rows
+        prior = None
+        if plus.prior is not None and minus.prior is not None:
+            prior = (plus.prior - minus.prior) / (2 * CORNER_STEP)
+        diff = Evaluation((plus.rows - minus.rows) / (2 * CORNER_STEP), prior)
+        rhs = normal_equations(lin, diff, sol.weights, 0.0).rhs
+        out[:, c] = solve_reduced(sol.reduced.S, rhs)[0]
+    return out[:12]
+
+
+def with_corner_link_share(
+    record: RobotModel,
+    fit: ReprojectionFit,
+    uncertainty: Uncertainty,
+    chain: Chain,
+    joints: Array,
+) -> tuple[RobotModel, Uncertainty, Array]:
+    """The refinement on the corners' interval with the share of the link errors it held
+    fixed (at the pose-level link estimate, or at the nominal links with the poses as reported
+    chosen): ``G_img Sigma_E G_img^T`` (:func:`corner_sensitivity`, ``Sigma_E`` the record's
+    ``errors_covariance``), added to ``uncertainty``; the record with that share, and the share
+    (12, 12). ``joints``: the readings of the images refined on, in their order."""
+    assert record.errors_covariance is not None
+    G = corner_sensitivity(fit, chain, joints, record.errors)
+    share = G @ record.errors_covariance @ G.T
+    source = f"{record.link_share_source}, through the refinement on the corners"
+    held = "their pose-level estimate" if record.errors is not None else "the nominal links"
+    note = SHARE_NOTE.format(held=held, source=source)
+    moved = replace(record, link_share=share, link_share_source=source, link_share_included=True)
+    return moved, uncertainty.with_link_errors(share, note), share

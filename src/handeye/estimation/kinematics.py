@@ -540,3 +540,103 @@ def choose_robot_model(
         f"by more than one standard error of the difference ({-total:.3g} against {se:.3g})"
     )
     return RobotModelChoice(choice.fits, "poses", reason)
+
+
+# --------------------------------------------------------------------------------------------
+# the link errors' share of an interval: how X and Y move with link errors a fit holds fixed
+
+__all__ += [
+    "gauge_projector",
+    "link_covariance",
+    "link_jacobians",
+    "pose_sensitivity",
+    "prior_covariance",
+]
+
+
+def _error_state(chain: Chain, X: Array, Y: Array, errors: Array | None) -> State:
+    E = np.broadcast_to(np.eye(4), (chain.dof - 1, 4, 4)) if errors is None else errors
+    return State((X, Y, *np.array(E, dtype=np.float64)))
+
+
+def link_jacobians(
+    chain: Chain,
+    joints: Array,
+    T_cam_target: Array,
+    setup: str,
+    X: Array,
+    Y: Array,
+    levels: tuple[float, float],
+    errors: Array | None = None,
+) -> tuple[Array, Array]:
+    """The whitened camera rows of :class:`LinkProblem` (6 n of them) differentiated in
+    ``(X, Y)`` (6 n, 12) and in the inner link errors ``E`` (6 n, 6 (dof - 1)), at ``errors``
+    (None: the nominal links): :meth:`LinkProblem.linearize`'s columns, the prior rows left
+    out."""
+    problem = LinkProblem(chain, joints, T_cam_target, setup, levels, PRIOR_START)
+    state = _error_state(chain, X, Y, errors)
+    J = problem.linearize(state, problem.evaluate(state)).Jg[: len(joints)]
+    J = J.reshape(6 * len(joints), -1)
+    return J[:, :12], J[:, 12:]
+
+
+def pose_sensitivity(
+    chain: Chain,
+    joints: Array,
+    T_cam_target: Array,
+    setup: str,
+    X: Array,
+    Y: Array,
+    levels: tuple[float, float],
+    errors: Array | None = None,
+) -> Array:
+    r"""How the pose fit's ``(X, Y)`` (the links held at ``errors``, None: nominal) moves with the
+    link errors: ``dx / dE = -(J_x^T J_x)^{-1} J_x^T J_E`` (12, 6 (dof - 1)), from the fit's
+    normal equations ``J_x^T r(x(E), E) = 0`` (whitened rows, :func:`link_jacobians`). Link
+    errors of covariance ``Sigma_E`` left out of the fit add ``G Sigma_E G^T`` to its
+    covariance of ``(X, Y)``."""
+    Jx, JE = link_jacobians(chain, joints, T_cam_target, setup, X, Y, levels, errors)
+    return -covariance_of(Jx.T @ Jx) @ (Jx.T @ JE)
+
+
+def gauge_projector(chain: Chain) -> Array:
+    """(6 (dof - 1), 6 (dof - 1)) the orthogonal projector off the link errors' directions that X
+    and Y absorb exactly (:meth:`LinkProblem.gauge`): they move X and Y but not the data, so
+    the truth that no data separate from X and Y (the effective X) moves with them."""
+    empty = np.zeros((0, chain.dof)), np.zeros((0, 4, 4))
+    V = LinkProblem(chain, *empty, "eye-in-hand", (1.0, 1.0), PRIOR_START).gauge()[:, 12:].T
+    Q = np.linalg.qr(V)[0]
+    return np.asarray(np.eye(len(V)) - Q @ Q.T, dtype=np.float64)
+
+
+def prior_covariance(chain: Chain, prior: Prior) -> Array:
+    r"""The covariance ``Sigma_E`` (6 (dof - 1), 6 (dof - 1)) of the inner link errors under the
+    prior of :class:`LinkProblem` (its sizes: joint offset, tilt, translation), at the nominal
+    links: per link ``B^T diag(s_off^2, s_tilt^2, s_tilt^2) B`` for the rotation (``B`` the basis
+    whose first row is the next joint's axis) and ``s_trans^2 I`` for the translation, off the
+    gauge (:func:`gauge_projector`)."""
+    k = chain.dof - 1
+    sigma = np.zeros((6 * k, 6 * k))
+    rot = np.diag(np.array([prior[0], prior[1], prior[1]]) ** 2)
+    for j, axis in enumerate(chain.axes[1:]):  # a loop over the links, not over poses
+        B = _basis(axis)
+        sigma[6 * j : 6 * j + 3, 6 * j : 6 * j + 3] = B.T @ rot @ B
+        sigma[6 * j + 3 : 6 * j + 6, 6 * j + 3 : 6 * j + 6] = prior[2] ** 2 * np.eye(3)
+    P = gauge_projector(chain)
+    return np.asarray(P @ sigma @ P, dtype=np.float64)
+
+
+def link_covariance(
+    chain: Chain, joints: Array, T_cam_target: Array, setup: str, fit: LinkFit
+) -> Array:
+    """The covariance (6 (dof - 1), 6 (dof - 1)) of the link errors of a :func:`fit_links` fit
+    with a prior (X and Y marginalised, the gauge held): its reduced normal equations at its
+    optimum, rebuilt from its state, levels and prior."""
+    if fit.prior is None or fit.errors is None:
+        raise ValueError("a fit with the links held nominal has no link errors' covariance")
+    problem = LinkProblem(chain, joints, T_cam_target, setup, fit.levels, fit.prior)
+    state = _error_state(chain, fit.X, fit.Y, fit.errors)
+    ev = problem.evaluate(state)
+    lin = problem.linearize(state, ev)
+    S = normal_equations(lin, ev, np.ones(len(ev.rows)), 0.0).S
+    return np.asarray(covariance_of(S, problem.gauge())[12:, 12:], dtype=np.float64)

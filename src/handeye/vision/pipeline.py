@@ -90,7 +90,12 @@ from handeye.motions import Pairing
 from handeye.poses import Poses, check_setup
 from handeye.records import ScaleEstimate, Uncertainty
 from handeye.result import Calibration, Frames
-from handeye.robot_model import check_kinematics, check_robot_model, with_robot_model
+from handeye.robot_model import (
+    check_kinematics,
+    check_robot_model,
+    with_corner_link_share,
+    with_robot_model,
+)
 from handeye.validation import check_transforms
 from handeye.vision.boards import AutoChessboard, Board, parse_board
 from handeye.vision.detection import Detection, detect_board, list_images, resolve_board
@@ -446,6 +451,8 @@ def calibrate_from_images(
             model=(robot_noise, refine_intrinsics, scale, source, loss),
             force=force,
         )
+        if q_all is not None and kinematics is not None:
+            start, solved = _link_share(start, solved, kinematics, q_all[final_used])
     else:
         solved = _closed_form(G, T, camera, setup, method, frames, calibrate_options)
     X, Y, final, fit = solved.X, solved.Y, solved.camera, solved.fit
@@ -533,6 +540,36 @@ def _link_model(
     if record is None or record.errors is None:
         return linked, G_all
     return linked, chain.forward(q_all, record.errors)
+
+
+def _link_share(
+    start: Calibration, solved: _Solved, chain: Chain, joints: Array
+) -> tuple[Calibration, _Solved]:
+    """Stage 2 of the robot's link model: the refinement on the corners held the link errors
+    at the pose-level estimate (or at the nominal links, the poses as reported chosen), so its
+    interval gets their share (:func:`~handeye.robot_model.with_corner_link_share`); nothing
+    changes with ``robot_model="poses"`` asked (the result without joints) or without a
+    record of the link errors' covariance. ``joints``: the readings of the images refined on."""
+    record = start.robot_model
+    if (
+        record is None
+        or record.mode == "poses"
+        or record.errors_covariance is None
+        or solved.fit is None
+        or solved.uncertainty is None
+        or solved.covariance_X is None
+        or solved.covariance_Y is None
+    ):
+        return start, solved
+    record, uncertainty, share = with_corner_link_share(
+        record, solved.fit, solved.uncertainty, chain, joints
+    )
+    solved = solved._replace(
+        covariance_X=solved.covariance_X + share[0:6, 0:6],
+        covariance_Y=solved.covariance_Y + share[6:12, 6:12],
+        uncertainty=uncertainty,
+    )
+    return replace(start, robot_model=record), solved
 
 
 def _calibration(
