@@ -300,6 +300,31 @@ def floor_X(d: Any, setup: str) -> np.ndarray:
     return handeye.calibrate(d.T_base_gripper, d.true_T_cam_target, setup=setup, force=True).X
 
 
+#: The suffix of a joints variant scored with its interval less the link errors' share (the
+#: same X): what the interval was before the share was added.
+SHARE_LEFT_OUT = " (share left out)"
+
+
+class _Bare:
+    """A result's X with its covariance less the link errors' share (``robot_model.link_share``)
+    when the share is in it."""
+
+    def __init__(self, result: Any) -> None:
+        self.X, self._result = result.X, result
+        record = result.robot_model
+        cov = result.covariance_X
+        if cov is not None and record is not None and record.link_share_included:
+            cov = cov - record.link_share[:6, :6]
+        self.covariance_X = cov
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"uncertainty": self._result.to_dict().get("uncertainty", {})}
+
+
+def without_link_share(result: Any) -> Any:
+    return _Bare(result)
+
+
 def render_set(task: tuple[str, str, int, str, int, dict[str, dict[str, Any]]]) -> dict[str, Any]:
     """One rendered image set: ours and every OpenCV method on the same detections."""
     from handeye.sim.arms import board_visible, render_arm_images
@@ -345,6 +370,11 @@ def render_set(task: tuple[str, str, int, str, int, dict[str, dict[str, Any]]]) 
         estimates[name] = ours.X
         cover[name] = uncertainty(ours, rs.X)
         cover_eff[name] = uncertainty(ours, rs.effective_X)
+        if robot:  # the same result, its interval without the link errors' share
+            bare = without_link_share(ours)
+            estimates[name + SHARE_LEFT_OUT] = ours.X
+            cover[name + SHARE_LEFT_OUT] = uncertainty(bare, rs.X)
+            cover_eff[name + SHARE_LEFT_OUT] = uncertainty(bare, rs.effective_X)
     return {**scored(estimates, rs.X, rs.effective_X, cover, cover_eff), "found": len(found)}
 
 
@@ -550,6 +580,8 @@ def main() -> int:
     import cv2
 
     ours = list(variants)
+    if args.images:  # each joints variant also with its interval less the link errors' share
+        ours += [n + SHARE_LEFT_OUT for n, o in variants.items() if "robot_model" in o]
     print(
         f"{args.sets} seeded sets per configuration; OpenCV {cv2.__version__}; handeye "
         f"{handeye.__version__}; variants: "

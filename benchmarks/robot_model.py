@@ -68,8 +68,10 @@ TRUTHS = ("physical", "effective")
 INTERVALS = ("reported", "current", "linearised + share", "links' covariance")
 
 
-def interval_variants(cal: Any, links: Any, truth: np.ndarray) -> dict[str, bool]:
-    """Whether each interval of :data:`INTERVALS` of ``cal`` (the joints run) holds ``truth``."""
+def interval_variants(cal: Any, links: Any, truth: np.ndarray) -> dict[str, Any]:
+    """Whether each interval of :data:`INTERVALS` of ``cal`` (the joints run) holds ``truth``,
+    and how much the share widens the translation interval (``widened``: the ratio of the
+    RMS 1-sigma of the translation of X reported to that of ``current``)."""
     u = cal.uncertainty
     e = tangent_error(cal.X, truth)
     base = u.linearised_X if u.kind == "linearised" else u.jackknife_X
@@ -80,7 +82,11 @@ def interval_variants(cal: Any, links: Any, truth: np.ndarray) -> dict[str, bool
         "linearised + share": u.linearised_X + share,
         "links' covariance": links.covariance_X,
     }
-    return {k: bool(float(e @ np.linalg.pinv(c) @ e) <= CHI2_6_95) for k, c in covs.items()}
+    out: dict[str, Any] = {
+        k: bool(float(e @ np.linalg.pinv(c) @ e) <= CHI2_6_95) for k, c in covs.items()
+    }
+    out["widened"] = float(np.sqrt(np.trace(cal.covariance_X[3:, 3:]) / np.trace(base[3:, 3:])))
+    return out
 
 
 def run_set(task: tuple[str, str, int, str, int]) -> dict[str, Any]:
@@ -169,8 +175,11 @@ def intervals(cells: list[tuple[tuple[str, str, int], list[dict[str, Any]]]]) ->
     all sets and over the sets where the poses as reported were chosen."""
     print("\n### The interval of the joints result: 95% ellipsoid holds X_eff (%)\n")
     head = " | ".join(INTERVALS)
-    print(f"| arm | setup | poses | poses chosen | all sets: {head} | poses chosen: {head} |")
-    print("|---|---|---:|---:|" + "---:|" * (2 * len(INTERVALS)))
+    print(
+        f"| arm | setup | poses | poses chosen | all sets: {head} | poses chosen: {head} | "
+        "translation 1-sigma widened by the share, poses chosen (median) |"
+    )
+    print("|---|---|---:|---:|" + "---:|" * (2 * len(INTERVALS) + 1))
     for (arm, setup, n), results in cells:
         rows = [r for r in results if "variants" in r]
         chosen = [r for r in rows if r["chosen"] == "poses"]
@@ -182,7 +191,11 @@ def intervals(cells: list[tuple[tuple[str, str, int], list[dict[str, Any]]]]) ->
                 f"{100 * np.mean([r['variants'][k] for r in subset]):.1f}" for k in INTERVALS
             )
 
-        print(f"| {arm} | {setup} | {n} | {len(chosen)} | {share(rows)} | {share(chosen)} |")
+        widened = np.median([r["variants"]["widened"] for r in chosen]) if chosen else np.nan
+        print(
+            f"| {arm} | {setup} | {n} | {len(chosen)} | {share(rows)} | {share(chosen)} | "
+            f"{widened:.2f}x |"
+        )
 
 
 def main() -> int:
