@@ -193,7 +193,9 @@ def calibrate(
         Then the robot's error model is chosen by held-out prediction (:mod:`handeye.robot_model`):
         ``robot_model="auto"`` (default) between the poses as reported and the chain's inner link
         errors estimated (joint offsets, link lengths, twists), ``"poses"`` or ``"links"`` as
-        asked; the result carries the choice in ``robot_model``.
+        asked; the result carries the choice in ``robot_model``. With the poses chosen under
+        ``"auto"``, the covariance of X and Y includes the share of the link errors of the
+        sizes the link model's prior estimated (``robot_model.link_share``).
 
     Rotation blocks off orthonormal by at most :data:`~handeye.validation.REPAIR_ATOL` (printed
     matrices) are replaced by the nearest rotation, with a warning in the result.

@@ -15,6 +15,12 @@ the link model chosen, X, Y, their covariance (marginal over the link errors; th
 the poses when the adequacy test fails) and the residuals are those of its fit, and the flange
 poses those of the corrected chain. The part of the arm's error that is the same at every pose
 in the flange frame (or the base frame) stays in X (Y): no data can tell it from them.
+
+With the poses as reported chosen (under ``"auto"``), the link errors the prior's estimated
+sizes allow are a bias of the pose fit that its covariance does not hold: their share
+``G Sigma_E G^T`` (:func:`link_share`) is added to it. From images, the refinement on the corners
+holds the link errors where the pose level left them, and :func:`with_corner_link_share` adds
+their share through its own sensitivity.
 """
 
 from __future__ import annotations

@@ -21,7 +21,8 @@ r"""Hand-eye calibration from images of a calibration board: the whole pipeline.
    error model is then chosen on that start (:func:`handeye.robot_model.with_robot_model`: the
    poses as reported or the chain's inner link errors, by held-out prediction of the camera
    poses); with the link model chosen, every later step takes the corrected flange poses
-   ``chain.forward(q, E)`` as the robot poses, the link errors ``E`` held at that estimate.
+   ``chain.forward(q, E)`` as the robot poses, the link errors ``E`` held at that estimate,
+   and the refinement's interval gets their share (:func:`_link_share`).
 7. **Refinement on the corners** through the robot chain
    (:func:`handeye.estimation.reprojection.refine_reprojection`): X, Y and, when the intrinsics
    were calibrated from these images, the intrinsics, from every corner of every used image, the
@@ -392,8 +393,10 @@ def calibrate_from_images(
         chosen on the pose-based start as :func:`handeye.calibrate` chooses it
         (:mod:`handeye.robot_model`; ``"auto"``, ``"poses"`` or ``"links"``). With the link
         model, the refinement on the corners and all after it take the corrected flange poses,
-        the link errors held at the start's estimate (their uncertainty is not in the
-        jackknife over images); with the poses, the result is the one without joints. The
+        the link errors held at the start's estimate, and the covariance of X and Y gets their
+        share ``G_img C_E G_img^T`` (:func:`handeye.robot_model.with_corner_link_share`); with
+        the poses chosen, the same share at the nominal links under the link model's prior
+        (with ``robot_model="poses"`` asked, the result is the one without joints). The
         result carries the choice (``robot_model``). Needs ``method="auto"``.
     calibrate_options:
         The options of :func:`handeye.calibrate` for the pose-based start: ``noise``,
@@ -526,7 +529,8 @@ def _link_model(
     poses), and every robot pose (n, 4, 4) the refinement then takes: as reported when the poses
     are chosen (the result is then the one without joints, plus the record), else the corrected
     flange poses ``chain.forward(q, E)`` at the link errors ``E`` of the chosen fit (held there
-    in the corner refinement: their uncertainty is not in the images' jackknife). ``robot``: the
+    in the corner refinement: their share of the interval is added after it, by
+    :func:`_link_share`). ``robot``: the
     readings of every image, the images kept, the chain, the mode and whether the selection
     fixed the robot poses' conventions (then the readings no longer give them: not used)."""
     q_all, kept, chain, mode, fixed = robot
