@@ -21,7 +21,8 @@ r"""Hand-eye calibration from images of a calibration board: the whole pipeline.
    error model is then chosen on that start (:func:`handeye.robot_model.with_robot_model`: the
    poses as reported or the chain's inner link errors, by held-out prediction of the camera
    poses); with the link model chosen, every later step takes the corrected flange poses
-   ``chain.forward(q, E)`` as the robot poses, the link errors ``E`` held at that estimate.
+   ``chain.forward(q, E)`` as the robot poses, the link errors ``E`` held at that estimate,
+   and the refinement's interval gets their share (:func:`_link_share`).
 7. **Refinement on the corners** through the robot chain
    (:func:`handeye.estimation.reprojection.refine_reprojection`): X, Y and, when the intrinsics
    were calibrated from these images, the intrinsics, from every corner of every used image, the
@@ -90,7 +91,12 @@ from handeye.motions import Pairing
 from handeye.poses import Poses, check_setup
 from handeye.records import ScaleEstimate, Uncertainty
 from handeye.result import Calibration, Frames
-from handeye.robot_model import check_kinematics, check_robot_model, with_robot_model
+from handeye.robot_model import (
+    check_kinematics,
+    check_robot_model,
+    with_corner_link_share,
+    with_robot_model,
+)
 from handeye.validation import check_transforms
 from handeye.vision.boards import AutoChessboard, Board, parse_board
 from handeye.vision.detection import Detection, detect_board, list_images, resolve_board
@@ -387,8 +393,10 @@ def calibrate_from_images(
         chosen on the pose-based start as :func:`handeye.calibrate` chooses it
         (:mod:`handeye.robot_model`; ``"auto"``, ``"poses"`` or ``"links"``). With the link
         model, the refinement on the corners and all after it take the corrected flange poses,
-        the link errors held at the start's estimate (their uncertainty is not in the
-        jackknife over images); with the poses, the result is the one without joints. The
+        the link errors held at the start's estimate, and the covariance of X and Y gets their
+        share ``G_img C_E G_img^T`` (:func:`handeye.robot_model.with_corner_link_share`); with
+        the poses chosen, the same share at the nominal links under the link model's prior
+        (with ``robot_model="poses"`` asked, the result is the one without joints). The
         result carries the choice (``robot_model``). Needs ``method="auto"``.
     calibrate_options:
         The options of :func:`handeye.calibrate` for the pose-based start: ``noise``,
@@ -446,6 +454,8 @@ def calibrate_from_images(
             model=(robot_noise, refine_intrinsics, scale, source, loss),
             force=force,
         )
+        if q_all is not None and kinematics is not None:
+            start, solved = _link_share(start, solved, kinematics, q_all[final_used])
     else:
         solved = _closed_form(G, T, camera, setup, method, frames, calibrate_options)
     X, Y, final, fit = solved.X, solved.Y, solved.camera, solved.fit
@@ -519,7 +529,8 @@ def _link_model(
     poses), and every robot pose (n, 4, 4) the refinement then takes: as reported when the poses
     are chosen (the result is then the one without joints, plus the record), else the corrected
     flange poses ``chain.forward(q, E)`` at the link errors ``E`` of the chosen fit (held there
-    in the corner refinement: their uncertainty is not in the images' jackknife). ``robot``: the
+    in the corner refinement: their share of the interval is added after it, by
+    :func:`_link_share`). ``robot``: the
     readings of every image, the images kept, the chain, the mode and whether the selection
     fixed the robot poses' conventions (then the readings no longer give them: not used)."""
     q_all, kept, chain, mode, fixed = robot
@@ -533,6 +544,36 @@ def _link_model(
     if record is None or record.errors is None:
         return linked, G_all
     return linked, chain.forward(q_all, record.errors)
+
+
+def _link_share(
+    start: Calibration, solved: _Solved, chain: Chain, joints: Array
+) -> tuple[Calibration, _Solved]:
+    """Stage 2 of the robot's link model: the refinement on the corners held the link errors
+    at the pose-level estimate (or at the nominal links, the poses as reported chosen), so its
+    interval gets their share (:func:`~handeye.robot_model.with_corner_link_share`); nothing
+    changes with ``robot_model="poses"`` asked (the result without joints) or without a
+    record of the link errors' covariance. ``joints``: the readings of the images refined on."""
+    record = start.robot_model
+    if (
+        record is None
+        or record.mode == "poses"
+        or record.errors_covariance is None
+        or solved.fit is None
+        or solved.uncertainty is None
+        or solved.covariance_X is None
+        or solved.covariance_Y is None
+    ):
+        return start, solved
+    record, uncertainty, share = with_corner_link_share(
+        record, solved.fit, solved.uncertainty, chain, joints
+    )
+    solved = solved._replace(
+        covariance_X=solved.covariance_X + share[0:6, 0:6],
+        covariance_Y=solved.covariance_Y + share[6:12, 6:12],
+        uncertainty=uncertainty,
+    )
+    return replace(start, robot_model=record), solved
 
 
 def _calibration(
