@@ -60,6 +60,7 @@ from handeye.estimation.engine import (
     least_squares,
     leave_one_out,
     normal_equations,
+    solve_reduced,
 )
 from handeye.estimation.likelihood import chain_derivatives, chain_prediction, robot_jacobian
 from handeye.estimation.model import Loss
@@ -71,6 +72,7 @@ __all__ = [
     "HeldOutImages",
     "ReprojectionFit",
     "chain_reprojection",
+    "intrinsics_sensitivity",
     "leave_one_image_out",
     "pose_reprojection",
     "refine_reprojection",
@@ -645,3 +647,43 @@ def _difference(blocks: tuple[Block, ...], a: tuple[Any, ...], b: tuple[Any, ...
         else:
             parts.append(np.atleast_1d(np.asarray(x, dtype=np.float64) - y))
     return np.concatenate(parts)
+
+
+def intrinsics_sensitivity(fit: ReprojectionFit) -> Array:
+    r"""How a fit that HOLDS the intrinsics ``theta = (fx, fy, cx, cy, *dist)`` moves its global
+    parameters with them: (g, p) ``dx / dtheta = -S^{-1} J^T W dr / dtheta``, ``S`` the fit's
+    reduced normal equations at its optimum (the true gripper poses and the board scale it
+    estimates eliminated or solved with X and Y), ``J^T W`` its Jacobian and weights there, and
+    ``dr / dtheta`` the corner rows' derivative, the intrinsic columns of the same problem's
+    Jacobian with the intrinsics freed (:meth:`CornerProblem.linearize`: no second projection
+    Jacobian). The robot's priors do not depend on ``theta``. Intrinsics of covariance ``C``
+    then add ``G C G^T`` to the fit's covariance (exactly, to first order)."""
+    problem, sol = fit.problem, fit.solution
+    if problem is None or sol is None:
+        raise ValueError("the refinement's problem and solution are needed")
+    if problem.refine_intrinsics:
+        raise ValueError("the fit refines the intrinsics: its covariance already holds them")
+    freed = CornerProblem(
+        problem.Gt,
+        problem.corners,
+        problem.setup,
+        problem.theta,
+        True,
+        problem.adjust_robot,
+        problem.loss,
+        problem.sigma.copy(),
+        (False, False),
+        problem.estimate_scale,
+        problem.model,
+    )
+    X, Y, *rest = sol.state.globals
+    state = State((X, Y, problem.theta, *rest), sol.state.local)
+    p = len(problem.theta)
+    dr = freed.linearize(state, freed.evaluate(state)).Jg[:, :, 12 : 12 + p]
+    lin = problem.linearize(sol.state, sol.evaluation)
+    prior = np.zeros((len(problem.Gt), 6)) if problem.adjust_robot else None
+    out = np.zeros((len(sol.reduced.S), p))
+    for j in range(p):
+        rhs = normal_equations(lin, Evaluation(dr[:, :, j], prior), sol.weights, 0.0).rhs
+        out[:, j] = solve_reduced(sol.reduced.S, rhs)[0]
+    return out

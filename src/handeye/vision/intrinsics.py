@@ -53,9 +53,10 @@ from handeye.estimation.engine import (
     VectorBlock,
     covariance_of,
     least_squares,
+    normal_equations,
 )
 from handeye.geometry import skew
-from handeye.geometry.camera import project_with_jacobians, split_intrinsics
+from handeye.geometry.camera import intrinsic_vector, project_with_jacobians, split_intrinsics
 from handeye.vision.boards import AutoChessboard, Board, parse_board, require_opencv
 from handeye.vision.detection import Detection
 from handeye.vision.ippe import ippe_on_rays, solve_ippe
@@ -127,6 +128,11 @@ class Intrinsics:
     std:
         Standard deviations of ``fx, fy, cx, cy`` and the coefficients (same order), from the
         calibration's Jacobian; None when not calibrated here.
+    covariance:
+        The full covariance (4 + n, 4 + n) of ``(fx, fy, cx, cy, *dist)``, with their
+        correlations: ``sigma^2 S^-1`` of the calibration's own normal equations, the views'
+        poses marginalised (:func:`_intrinsics_covariance`); None when not calibrated here
+        (given intrinsics are taken as exact).
     """
 
     K: Array
@@ -136,6 +142,7 @@ class Intrinsics:
     rms: float | None = None
     per_image_rms: Array | None = None
     std: Array | None = None
+    covariance: Array | None = None
 
     def __post_init__(self) -> None:
         K, dist, size = _checked(self.K, self.dist, self.image_size, self.model, "intrinsics")
@@ -513,22 +520,22 @@ def _calibrate(
     return float(rms), K, dist.ravel()[:n], std.ravel()[: 4 + n], per_view.ravel()
 
 
-class _FisheyeBundle:
-    r"""The equidistant camera and the views' poses on the corners (an engine problem): global
-    ``(fx, fy, cx, cy, k1..k4)``, one local pose ``T_cam_target`` per view
+class _Bundle:
+    r"""A camera of distortion ``model`` and the views' poses on the corners (an engine
+    problem): global ``(fx, fy, cx, cy, *dist)``, one local pose ``T_cam_target`` per view
     (``T <- (R exp([e]), t + f)``), rows ``u_k - pi(R o_k + t)`` in pixels."""
 
     loss = RobustLoss()
 
-    def __init__(self, view: IntArray, obj: Array, img: Array) -> None:
-        self.view, self.obj, self.img = view, obj, img
-        self.blocks = (VectorBlock(np.array([1.0] * 4 + [1e-3] * 4)),)
+    def __init__(self, view: IntArray, obj: Array, img: Array, model: str = "equidistant") -> None:
+        self.view, self.obj, self.img, self.model = view, obj, img, model
+        self.blocks = (VectorBlock(np.array([1.0] * 4 + [1e-3] * MODELS[model])),)
 
     def _project(self, state: State) -> tuple[Array, Array, Array, Array]:
         K, dist = split_intrinsics(state.globals[0])
         T = state.local[self.view]
         Ro = np.einsum("mij,mj->mi", T[:, :3, :3], self.obj)
-        uv, Jp, Ji = project_with_jacobians(Ro + T[:, :3, 3], K, dist, "equidistant")
+        uv, Jp, Ji = project_with_jacobians(Ro + T[:, :3, 3], K, dist, self.model)
         return uv, Jp, Ji, T
 
     def evaluate(self, state: State) -> Evaluation:
@@ -551,7 +558,7 @@ def _calibrate_fisheye(
     object_points: Sequence[Array], image_points: Sequence[Array], size: tuple[int, int]
 ) -> tuple[float, Array, Array, Array, Array]:
     r"""The equidistant camera by maximum likelihood on the corners (Levenberg-Marquardt over the
-    8 intrinsics and every view's pose, :class:`_FisheyeBundle`), from the start
+    8 intrinsics and every view's pose, :class:`_Bundle`), from the start
     ``f = max(w, h) / pi``, the principal point at the centre, ``k = 0`` (``cv2.fisheye``'s)
     and each view's IPPE pose on its rays under it (:func:`~handeye.vision.ippe.ippe_on_rays`,
     unrefined; it takes corners beyond 90 degrees, where ``cv2.fisheye.calibrate`` stops). The
@@ -566,10 +573,8 @@ def _calibrate_fisheye(
          for o, u in zip(object_points, image_points, strict=True)]
     )  # fmt: skip
     counts = [len(o) for o in object_points]
-    view = np.repeat(np.arange(len(counts)), counts).astype(np.int64)
-    obj = np.concatenate([np.asarray(o, dtype=np.float64).reshape(-1, 3) for o in object_points])
-    img = np.concatenate([np.asarray(u, dtype=np.float64).reshape(-1, 2) for u in image_points])
-    problem = _FisheyeBundle(view, obj, img)
+    view, obj, img = _stacked(object_points, image_points)
+    problem = _Bundle(view, obj, img)
     sol = least_squares(problem, State((theta,), poses), max_iterations=200, tolerance=1e-14)
     K, dist = split_intrinsics(sol.state.globals[0])
     err = problem.evaluate(sol.state).rows
@@ -579,6 +584,47 @@ def _calibrate_fisheye(
     std = np.sqrt(np.maximum(np.diag(covariance_of(sol.reduced.S)) * sigma2, 0.0))
     rms = math.sqrt(float(np.sum(sq)) / m)
     return rms, K, dist, std, np.sqrt(sq / np.asarray(counts))
+
+
+def _stacked(
+    object_points: Sequence[Array], image_points: Sequence[Array]
+) -> tuple[IntArray, Array, Array]:
+    """The views' corners stacked: the view of each corner, object and image points."""
+    counts = [len(o) for o in object_points]
+    view = np.repeat(np.arange(len(counts)), counts).astype(np.int64)
+    obj = np.concatenate([np.asarray(o, dtype=np.float64).reshape(-1, 3) for o in object_points])
+    img = np.concatenate([np.asarray(u, dtype=np.float64).reshape(-1, 2) for u in image_points])
+    return view, obj, img
+
+
+def _intrinsics_covariance(
+    object_points: Sequence[Array],
+    image_points: Sequence[Array],
+    K: Array,
+    dist: Array,
+    model: str,
+) -> Array:
+    r"""The full covariance of ``theta = (fx, fy, cx, cy, *dist)`` of a calibration at its
+    optimum ``K``, ``dist``: ``sigma^2 S^{-1}``, ``S = H_tt - sum_v H_tv H_vv^{-1} H_vt`` the
+    normal equations of the corners over ``theta`` and every view's pose (:class:`_Bundle`)
+    with the poses eliminated, and ``sigma^2 = SSE / (2 m - p - 6 n)``. The poses are each
+    view's own PnP optimum under ``K``, ``dist`` (at the joint optimum each view's pose is its
+    PnP optimum: :func:`~handeye.vision.ippe.solve_ippe`). Its diagonal is OpenCV's
+    ``stdDeviationsIntrinsics`` squared (test: ``tests/test_vision_intrinsics_share.py``); the
+    correlations (``fx`` with ``fy``, the principal point with the distortion) are what the
+    diagonal lacks."""
+    poses = np.stack(
+        [min(solve_ippe(o, u, K, dist, model), key=lambda c: c.rms_px).T_cam_target
+         for o, u in zip(object_points, image_points, strict=True)]
+    )  # fmt: skip
+    view, obj, img = _stacked(object_points, image_points)
+    problem = _Bundle(view, obj, img, model)
+    state = State((intrinsic_vector(K, dist),), poses)
+    ev = problem.evaluate(state)
+    reduced = normal_equations(problem.linearize(state, ev), ev, np.ones(len(obj)), 0.0)
+    p, n = len(reduced.S), len(poses)
+    sigma2 = float(np.sum(ev.rows * ev.rows)) / max(2 * len(obj) - p - 6 * n, 1)
+    return covariance_of(reduced.S) * sigma2
 
 
 def compare_models(
@@ -685,8 +731,8 @@ def calibrate_intrinsics(
     Returns
     -------
     Intrinsics
-        With ``rms``, ``per_image_rms`` (aligned with ``detections``, NaN where not used) and
-        ``std``.
+        With ``rms``, ``per_image_rms`` (aligned with ``detections``, NaN where not used),
+        ``std`` and the full ``covariance`` (:func:`_intrinsics_covariance`).
     """
     board, used, obj, img, size = _views(detections, board)
     pinhole: _Calibrated | None = None  # the pinhole fit of all views, when auto made it
@@ -711,4 +757,5 @@ def calibrate_intrinsics(
     rms, K, dist, std, per_view = calibrated or _calibrate(obj, img, size, model)
     per_image = np.full(len(detections), np.nan)
     per_image[used] = per_view
-    return Intrinsics(K, dist, size, model, rms, per_image, std)
+    covariance = _intrinsics_covariance(obj, img, K, dist, model)
+    return Intrinsics(K, dist, size, model, rms, per_image, std, covariance)

@@ -33,12 +33,17 @@ the jackknife over images floored at the linearised covariance (:func:`floored_j
 The jackknife holds the choice too: an image without which the rule chooses another candidate
 (the rule on the other images' held-out errors) moves X and Y to that candidate's fit, so a
 choice that one image tips shows in the reported 1-sigma (:func:`choose_model`).
+
+**The intrinsics' share** (:func:`intrinsics_share`): a chosen model that HOLDS intrinsics
+calibrated from the same images adds their uncertainty, ``C += G_K C_K G_K^T``, to whichever
+covariance the result reports (linearised or jackknife: the jackknife over images holds the
+intrinsics at the calibration of all images, so it does not contain their variation).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -49,6 +54,7 @@ from handeye.estimation.reprojection import (
     Corners,
     HeldOutImages,
     ReprojectionFit,
+    intrinsics_sensitivity,
     leave_one_image_out,
     pose_reprojection,
     refine_reprojection,
@@ -56,7 +62,8 @@ from handeye.estimation.reprojection import (
 from handeye.estimation.uncertainty import adequacy_statistic, floored_jackknife
 from handeye.geometry.se3 import tangent_difference
 from handeye.records import Uncertainty
-from handeye.vision.result import CornerAdequacy, ModelChoice
+from handeye.vision.intrinsics import Intrinsics
+from handeye.vision.result import CornerAdequacy, IntrinsicsShare, ModelChoice
 
 __all__ = [
     "ADEQUACY_RATIO_BOUND",
@@ -72,7 +79,9 @@ __all__ = [
     "floored_jackknife",
     "image_adequacy_bound",
     "image_uncertainty",
+    "intrinsics_share",
     "pnp_sigma_px",
+    "with_intrinsics_share",
 ]
 
 Array = NDArray[np.float64]
@@ -521,3 +530,60 @@ def image_uncertainty(
         note=note,
     )
     return record, fit.covariance if adequate else C_F
+
+
+def intrinsics_share(
+    fit: ReprojectionFit, camera: Intrinsics, source: str
+) -> tuple[IntrinsicsShare, Array | None]:
+    r"""The intrinsics' share of the covariance of the fit's global parameters (g, g), and its
+    record, for a fit that holds the intrinsics ``camera``: ``G_K C_K G_K^T``, ``G_K`` the fit's
+    sensitivity to them (:func:`~handeye.estimation.reprojection.intrinsics_sensitivity`) and
+    ``C_K`` their full covariance from their own calibration (``camera.covariance``).
+
+    Intrinsics GIVEN by the user (``source="given"``: a file, factory values) are taken as
+    exact: no share. Refined intrinsics have their uncertainty in the fit's own covariance: no
+    share. To first order the share adds to the fit's covariance with no cross term: X, Y,
+    the true gripper poses and the board scale move the corners only as a change of each
+    view's camera pose does (a board scale ``s`` is the view's translation over ``s``: the
+    projection sees only directions), and the intrinsic calibration fits each view's pose, so
+    its estimate ``theta = B u`` of the corners ``u`` has ``B J_c = 0`` for those columns
+    ``J_c``: ``cov(dx, dtheta) = sigma^2 A B^T = 0`` (equal corner weights, as without a
+    robust loss)."""
+    if source == "given":
+        return IntrinsicsShare(False, "the intrinsics are given: taken as exact"), None
+    if fit.problem is None or fit.problem.refine_intrinsics:
+        reason = "the intrinsics are refined: their uncertainty is in the fit's covariance"
+        return IntrinsicsShare(False, reason), None
+    if camera.covariance is None or len(camera.covariance) != len(fit.problem.theta):
+        reason = "the intrinsics' calibration has no covariance: taken as exact"
+        return IntrinsicsShare(False, reason), None
+    G = intrinsics_sensitivity(fit)
+    share = G @ camera.covariance @ G.T
+    reason = (
+        "the corner model holds the intrinsics calibrated from the same images: their "
+        "covariance (their calibration's) through the refinement's sensitivity is added"
+    )
+    return IntrinsicsShare(True, reason, share[:12, :12]), share
+
+
+def with_intrinsics_share(uncertainty: Uncertainty, share: Array) -> Uncertainty:
+    """The uncertainty record with the intrinsics' share (12, 12 or more) added to both of its
+    covariances of X and Y (the reported one is either), and a note."""
+    note = (
+        "the covariance includes the share of the intrinsics calibrated from the same images "
+        "(G_K C_K G_K^T, intrinsics.share)"
+    )
+    u = uncertainty
+
+    def plus(value: Array | None, b: slice) -> Array | None:
+        return None if value is None else value + share[b, b]
+
+    X, Y = slice(0, 6), slice(6, 12)
+    return replace(
+        u,
+        linearised_X=plus(u.linearised_X, X),
+        linearised_Y=plus(u.linearised_Y, Y),
+        jackknife_X=plus(u.jackknife_X, X),
+        jackknife_Y=plus(u.jackknife_Y, Y),
+        note=f"{u.note}; {note}" if u.note else note,
+    )

@@ -109,7 +109,9 @@ from handeye.vision.models import (
     choose_model,
     corner_adequacy,
     image_uncertainty,
+    intrinsics_share,
     pnp_sigma_px,
+    with_intrinsics_share,
 )
 from handeye.vision.plausibility import check_board_spec, spec_hint, visible_chessboard
 from handeye.vision.pnp import PoseCandidate, pose_candidates, refine_pose, reorder_corners
@@ -118,6 +120,7 @@ from handeye.vision.result import (
     CornerAdequacy,
     ImageCalibration,
     ImageRecord,
+    IntrinsicsShare,
     ModelChoice,
     SelectionSummary,
     corner_fit,
@@ -352,6 +355,12 @@ def calibrate_from_images(
     intrinsics:
         The camera (an :class:`~handeye.vision.Intrinsics` or a file for
         :func:`~handeye.vision.read_intrinsics`); None to calibrate it from the same images.
+        Intrinsics GIVEN here (a file, factory values) are taken as exact: the covariance of X
+        and Y has no term for their error. Intrinsics calibrated from the images and HELD by
+        the chosen corner model add their share ``G_K C_K G_K^T`` to it (``C_K`` their full
+        covariance from their calibration, ``G_K`` the refinement's sensitivity to them:
+        :func:`~handeye.vision.models.intrinsics_share`; recorded as ``intrinsics_share``, JSON
+        ``intrinsics.share``); refined ones are in the refinement's own covariance.
     setup:
         ``"eye-in-hand"`` or ``"eye-to-hand"``.
     refine_intrinsics:
@@ -488,6 +497,7 @@ def calibrate_from_images(
         fit=fit,
         adequacy=solved.adequacy,
         model_choice=solved.choice,
+        intrinsics_share=solved.intrinsics_share,
     )
 
 
@@ -634,6 +644,7 @@ class _Solved(NamedTuple):
     uncertainty: Uncertainty | None = None
     choice: ModelChoice | None = None
     scale: ScaleEstimate | None = None
+    intrinsics_share: IntrinsicsShare | None = None
 
 
 def _select(
@@ -772,7 +783,9 @@ def _refine(
     )
     final = camera
     if chosen.refine_intrinsics:  # the calibration's figures belong to the camera before
-        final = replace(camera, K=fit.K, dist=fit.dist, rms=None, per_image_rms=None, std=None)
+        final = replace(
+            camera, K=fit.K, dist=fit.dist, rms=None, per_image_rms=None, std=None, covariance=None
+        )
         board, ordered, kept = views
         T = np.stack(
             [
@@ -790,8 +803,12 @@ def _refine(
     adequacy = corner_adequacy(fit, T, corners, final.K, final.dist)
     rechosen = len(choice.rechosen) if choice is not None else 0
     uncertainty, covariance = image_uncertainty(fit, held, adequacy, rechosen)
-    covariance_X, covariance_Y = _covariances(covariance, start)
     warnings = _model_warnings(fit, adequacy, uncertainty, force)
+    share_record, share = intrinsics_share(fit, camera, source)
+    if share is not None:  # the held intrinsics' own uncertainty, on either kind
+        covariance = covariance + share
+        uncertainty = with_intrinsics_share(uncertainty, share)
+    covariance_X, covariance_Y = _covariances(covariance, start)
     if fit.scale != 1.0:
         T = T.copy()
         T[:, :3, 3] *= fit.scale
@@ -810,6 +827,7 @@ def _refine(
         uncertainty,
         choice,
         _scale_record(fit, scale, choice, covariance),
+        share_record,
     )
 
 

@@ -35,7 +35,13 @@ from handeye.estimation.model import check_loss
 from handeye.estimation.reprojection import Corners, ReprojectionFit, chain_reprojection, scaled
 from handeye.geometry.camera import project
 from handeye.motions import Setup
-from handeye.records import CornerRefinement, Refinement, RobotModel, jsonable
+from handeye.records import (
+    CornerRefinement,
+    Refinement,
+    RobotModel,
+    jsonable,
+    standard_deviations,
+)
 from handeye.result import Calibration, Frames
 from handeye.vision.boards import parse_board
 from handeye.vision.intrinsics import Intrinsics
@@ -46,6 +52,7 @@ __all__ = [
     "CornerAdequacy",
     "ImageCalibration",
     "ImageRecord",
+    "IntrinsicsShare",
     "ModelChoice",
     "SelectionSummary",
     "corner_cost",
@@ -157,6 +164,30 @@ class CameraRecord:
                 "K": self.initial.K.tolist(),
                 "dist": self.initial.dist.tolist(),
             }
+        return out
+
+
+@dataclass(frozen=True)
+class IntrinsicsShare:
+    r"""The intrinsics' share of the covariance of (X, Y) of a corner model that HOLDS them:
+    ``G_K C_K G_K^T`` (12, 12), ``G_K`` the refinement's sensitivity to the intrinsics
+    (:func:`~handeye.estimation.reprojection.intrinsics_sensitivity`), ``C_K`` their full
+    covariance from their own calibration on the same images
+    (:attr:`~handeye.vision.intrinsics.Intrinsics.covariance`); whether it is ``included`` in
+    the reported covariance and why (``reason``). Not included (and None) when the intrinsics
+    are given (taken as exact) or refined (their uncertainty is then in the fit's own
+    covariance). JSON ``intrinsics.share``."""
+
+    included: bool
+    reason: str
+    share: Array | None = field(default=None, repr=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"included": self.included, "reason": self.reason}
+        if self.share is not None:
+            for name, b in (("X", slice(0, 6)), ("Y", slice(6, 12))):
+                rot, trans = standard_deviations(self.share[b, b])
+                out[name] = {"std_rotation_deg": rot, "std_translation_mm": trans}
         return out
 
 
@@ -289,6 +320,9 @@ class ImageCalibration:
         The chain's corner errors against the model's prediction (:class:`CornerAdequacy`).
     model_choice:
         How the corner model was chosen (:class:`ModelChoice`), when by cross-validation.
+    intrinsics_share:
+        The intrinsics' share of the covariance of X and Y (:class:`IntrinsicsShare`), when
+        there was a refinement.
     """
 
     calibration: Calibration
@@ -302,6 +336,7 @@ class ImageCalibration:
     fit: ReprojectionFit | None = field(default=None, repr=False)
     adequacy: CornerAdequacy | None = None
     model_choice: ModelChoice | None = None
+    intrinsics_share: IntrinsicsShare | None = None
 
     # --- the Calibration's attributes -----------------------------------------------------------
     @property
@@ -441,6 +476,8 @@ class ImageCalibration:
         d = self.calibration.to_dict()
         d["diagnostics"] = self.diagnostics
         d["intrinsics"] = self.camera.to_dict()
+        if self.intrinsics_share is not None:
+            d["intrinsics"]["share"] = self.intrinsics_share.to_dict()
         d["reprojection_px"] = {
             "rms": self.reprojection_rms_px,
             "per_image": [r.chain_rms_px if r.used else None for r in self.images],
