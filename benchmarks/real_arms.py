@@ -44,7 +44,10 @@ R``, so eye-in-hand ``FK_inner (R X) C = L^-1 Y``), and X_eff is the X to use wi
 joint readings and the arm's chain, ``robot_model="auto"``; more with ``--variant``) against
 OpenCV's pipeline (``calibrateCamera`` on the same detections, ``solvePnP``, the methods
 above), by the functions of ``benchmarks/rendered_sets.py``; 12 images a set and fewer sets
-(default 30).
+(default 30). Each variant is also scored with its interval less the share of the intrinsics
+calibrated from the same images (``NAME (intrinsics' share left out)``: the same X, the
+interval before that share was added), and each joints variant less the link errors' share
+(``NAME (share left out)``).
 
 Run: ``python benchmarks/real_arms.py [--sets 200] [--arms ...] [--setups ...] [--poses 10 20 40]
 [--levels realistic] [--variant NAME=JSON] [--truth physical effective] [--processes 1]
@@ -305,16 +308,25 @@ def floor_X(d: Any, setup: str) -> np.ndarray:
 SHARE_LEFT_OUT = " (share left out)"
 
 
+#: The suffix of an image variant scored with its interval less the share of the intrinsics
+#: calibrated from the same images (``intrinsics.share``; the same X): the interval before.
+INTRINSICS_LEFT_OUT = " (intrinsics' share left out)"
+
+
 class _Bare:
     """A result's X with its covariance less the link errors' share (``robot_model.link_share``)
-    when the share is in it."""
+    when ``links`` and the share is in it, less the intrinsics' share (``intrinsics_share``)
+    when ``intrinsics`` and it is in it."""
 
-    def __init__(self, result: Any) -> None:
+    def __init__(self, result: Any, links: bool = True, intrinsics: bool = False) -> None:
         self.X, self._result = result.X, result
         record = result.robot_model
         cov = result.covariance_X
-        if cov is not None and record is not None and record.link_share_included:
+        if links and cov is not None and record is not None and record.link_share_included:
             cov = cov - record.link_share[:6, :6]
+        share = getattr(result, "intrinsics_share", None)
+        if intrinsics and cov is not None and share is not None and share.included:
+            cov = cov - share.share[:6, :6]
         self.covariance_X = cov
 
     def to_dict(self) -> dict[str, Any]:
@@ -323,6 +335,10 @@ class _Bare:
 
 def without_link_share(result: Any) -> Any:
     return _Bare(result)
+
+
+def without_intrinsics_share(result: Any) -> Any:
+    return _Bare(result, links=False, intrinsics=True)
 
 
 def render_set(task: tuple[str, str, int, str, int, dict[str, dict[str, Any]]]) -> dict[str, Any]:
@@ -375,6 +391,10 @@ def render_set(task: tuple[str, str, int, str, int, dict[str, dict[str, Any]]]) 
             estimates[name + SHARE_LEFT_OUT] = ours.X
             cover[name + SHARE_LEFT_OUT] = uncertainty(bare, rs.X)
             cover_eff[name + SHARE_LEFT_OUT] = uncertainty(bare, rs.effective_X)
+        bare = without_intrinsics_share(ours)  # the same result, less the intrinsics' share
+        estimates[name + INTRINSICS_LEFT_OUT] = ours.X
+        cover[name + INTRINSICS_LEFT_OUT] = uncertainty(bare, rs.X)
+        cover_eff[name + INTRINSICS_LEFT_OUT] = uncertainty(bare, rs.effective_X)
     return {**scored(estimates, rs.X, rs.effective_X, cover, cover_eff), "found": len(found)}
 
 
@@ -582,6 +602,7 @@ def main() -> int:
     ours = list(variants)
     if args.images:  # each joints variant also with its interval less the link errors' share
         ours += [n + SHARE_LEFT_OUT for n, o in variants.items() if "robot_model" in o]
+        ours += [n + INTRINSICS_LEFT_OUT for n in variants]  # and less the intrinsics' share
     print(
         f"{args.sets} seeded sets per configuration; OpenCV {cv2.__version__}; handeye "
         f"{handeye.__version__}; variants: "

@@ -22,7 +22,12 @@ On the same detections and the same intrinsics (``calibrate_intrinsics``: ``cv2.
 
 Reported: median and 90th percentile over the sets of the X error against the truth (rotation in
 degrees, translation in mm) per method, and the ratio of ours to the best OpenCV method (the one
-with the lowest median, chosen separately for rotation and translation).
+with the lowest median, chosen separately for rotation and translation); the COVERAGE of each
+variant of ours: the share of sets whose true X is inside the 95% interval of
+``covariance_X`` per tangent axis (least and largest over the rotation and the translation
+axes) and inside the 6-dof 95% ellipsoid (``real_arms.uncertainty``), target 90-97%, also with
+the interval less the share of the intrinsics calibrated from the same images
+(``intrinsics.share``: the interval before it was added), per configuration and pooled.
 
 ``--known-intrinsics`` gives every method the true camera instead (ours then holds it): a
 diagnosis of what the intrinsics calibrated from 12 views cost.
@@ -48,6 +53,7 @@ from handeye.sim import Noise
 from handeye.sim.images import CAMERA, ImageNoise, render_image_set
 from handeye.vision import calibrate_intrinsics, detect_board, parse_board
 from handeye.vision.pipeline import calibrate_from_images
+from real_arms import INTRINSICS_LEFT_OUT, uncertainty, without_intrinsics_share
 from real_data import opencv_poses  # the same folder: run as a script
 
 BOARDS = ("chessboard:9x6:0.015", "charuco:8x6:0.02:0.015:DICT_4X4_50")
@@ -119,6 +125,7 @@ def main() -> int:
         board = parse_board(spec)
         for setup in args.setups:
             err: dict[str, list[tuple[float, float]]] = defaultdict(list)
+            cover: dict[str, list[dict[str, Any]]] = defaultdict(list)
             chosen: Counter[str] = Counter()
             for seed in range(args.sets):
                 with tempfile.TemporaryDirectory(prefix="handeye-rendered-") as tmp:
@@ -143,6 +150,9 @@ def main() -> int:
                         rs.T_base_gripper, dets, board, setup=setup, intrinsics=known, **options
                     )
                     err[label].append(errors(ours.X, rs.X))
+                    cover[label].append(uncertainty(ours, rs.X))
+                    bare = without_intrinsics_share(ours)
+                    cover[label + INTRINSICS_LEFT_OUT].append(uncertainty(bare, rs.X))
                     if label == "ours":
                         choice = ours.model_choice
                         chosen[choice.chosen if choice else "(one candidate)"] += 1
@@ -157,9 +167,10 @@ def main() -> int:
                     f"TSAI {err['OpenCV TSAI'][-1][0]:.4f} deg {err['OpenCV TSAI'][-1][1]:.3f} mm",
                     file=sys.stderr,
                 )
-            summary.append((spec, setup, err, chosen))
+            summary.append((spec, setup, err, chosen, cover))
     print(f"\n({time.perf_counter() - started:.0f} s)\n")
-    for spec, setup, err, chosen in summary:
+    pooled: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    for spec, setup, err, chosen, cover in summary:
         print(f"### {spec}, {setup}: X error over {args.sets} sets\n")
         print("| method | rotation median (deg) | p90 | translation median (mm) | p90 |")
         print("|---|---:|---:|---:|---:|")
@@ -187,7 +198,30 @@ def main() -> int:
                 "\nmodels chosen by ours: " + ", ".join(f"{k} {v}" for k, v in chosen.most_common())
             )
         print()
+        for label, flags in cover.items():
+            pooled[label] += flags
+            print(coverage_line(label, flags))
+        print()
+    print(f"#### Coverage pooled over the {len(summary)} configurations\n")
+    for label, flags in pooled.items():
+        print(coverage_line(label, flags))
     return 0
+
+
+def coverage_line(label: str, flags: list[dict[str, Any]]) -> str:
+    """The 95% coverage of X of a variant over its sets (``real_arms.uncertainty`` flags)."""
+    usable = [f for f in flags if f.get("inside") is not None]
+    if not usable:
+        return f"- coverage, {label}: no covariance"
+    inside = 100 * np.mean([f["inside"] for f in usable], axis=0)
+    ellipsoid = 100 * float(np.mean([f["ellipsoid"] for f in usable]))
+    kinds = Counter(str(f["kind"]) for f in usable)
+    return (
+        f"- coverage of the 95% intervals, {label} ({len(usable)} sets): rotation per axis "
+        f"{inside[:3].min():.0f}-{inside[:3].max():.0f}%, translation "
+        f"{inside[3:].min():.0f}-{inside[3:].max():.0f}%, 6-dof ellipsoid {ellipsoid:.0f}% "
+        f"(target 90-97%; kinds {dict(kinds)})"
+    )
 
 
 if __name__ == "__main__":
