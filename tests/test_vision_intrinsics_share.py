@@ -129,3 +129,59 @@ def test_the_covariance_grows_by_exactly_the_share(views) -> None:
         "included": False,
         "reason": given.intrinsics_share.reason,
     }
+
+
+def _dense(Jg: np.ndarray, Jl: np.ndarray | None, index: np.ndarray, n: int) -> np.ndarray:
+    """The (2m, g + 6n) Jacobian of a linearisation with local pose blocks."""
+    m, _, g = Jg.shape
+    out = np.zeros((2 * m, g + 6 * n))
+    out[:, :g] = Jg.reshape(2 * m, g)
+    if Jl is not None:
+        for k in range(2):
+            rows = 2 * np.arange(m) + k
+            for c in range(6):
+                out[rows, g + 6 * index + c] = Jl[:, k, c]
+    return out
+
+
+def test_the_share_has_no_cross_term(views) -> None:
+    """The held fit's X, Y and the calibrated intrinsics, as linear functions of the corners
+    (``dx = A du``, ``dtheta = B du``), are uncorrelated: ``A B^T = 0`` (X, Y and the board
+    scale move the corners as the views' poses do, which the calibration fits), so the share
+    adds with no cross term, with the scale estimated too."""
+    from handeye.estimation.engine import State
+    from handeye.vision.intrinsics import _Bundle, _stacked
+    from handeye.vision.ippe import solve_ippe
+
+    G, dets, corners, camera = views
+    start = refine_reprojection(G, corners, camera.K, camera.dist, np.eye(4), np.eye(4),
+                                setup="eye-in-hand")  # fmt: skip
+    fit = refine_reprojection(G, corners, camera.K, camera.dist, start.X, start.Y,
+                              setup="eye-in-hand", estimate_scale=True)  # fmt: skip
+    assert fit.problem is not None and fit.solution is not None
+    J = fit.solution.reduced  # robot fixed: S = J^T J, dx = -S^-1 J^T du / sigma
+    Jf = fit.problem.linearize(fit.solution.state, fit.solution.evaluation).Jg
+    A = -np.linalg.solve(J.S, Jf.reshape(-1, Jf.shape[2]).T)[:12]
+    obj = [BOARD.object_points[d.ids] for d in dets]
+    img = [d.image_points for d in dets]
+    poses = np.stack(
+        [min(solve_ippe(o, u, camera.K, camera.dist), key=lambda c: c.rms_px).T_cam_target
+         for o, u in zip(obj, img, strict=True)]
+    )  # fmt: skip
+    view, o, u = _stacked(obj, img)
+    bundle = _Bundle(view, o, u, "plumb_bob")
+    state = State((intrinsic_vector(camera.K, camera.dist),), poses)
+    lin = bundle.linearize(state, bundle.evaluate(state))
+    Jb = _dense(lin.Jg, lin.Jl, view, len(poses))
+
+    def correlation(B: np.ndarray) -> float:
+        """The largest correlation of a component of X, Y, s with one of theta."""
+        scale = np.sqrt(np.outer(np.sum(A * A, axis=1), np.sum(B * B, axis=1)))
+        return float(np.max(np.abs(A @ B.T) / scale))
+
+    B = -np.linalg.lstsq(Jb, np.eye(len(Jb)), rcond=None)[0][:9]
+    # zero but for the linearisation points (the chain's poses against the views' own PnP)
+    assert correlation(B) < 1e-2
+    # the control: intrinsics fitted with the views' poses held would correlate
+    B_held = -np.linalg.lstsq(Jb[:, :9], np.eye(len(Jb)), rcond=None)[0]
+    assert correlation(B_held) > 0.1
