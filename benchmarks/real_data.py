@@ -177,6 +177,9 @@ def print_choice(ours: Any) -> None:
         f"adequacy (b): jackknife over {u.n} images against the linearised covariance "
         f"{u.statistic:.1f}, bound {u.bound:.2f}: uncertainty.kind = {u.kind}"
     )
+    share = ours.intrinsics_share
+    if share is not None:
+        print(f"intrinsics.share: included {share.included}, {share.reason}")
 
 
 def print_uncertainty(ours: Any, G: np.ndarray, dets: list[Any], board: Any) -> None:
