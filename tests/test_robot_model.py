@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import handeye
+from handeye.estimation import kinematics
 from handeye.estimation.engine import SE3Block, State, least_squares, retract
 from handeye.estimation.kinematics import (
     Chain,
@@ -27,6 +28,7 @@ from handeye.geometry import (
     transform_from,
     transform_inverse,
 )
+from handeye.records import Uncertainty
 from handeye.robot_model import link_share
 from handeye.sim.arms import ARMS
 from handeye.sim.trajectories import add_noise
@@ -362,3 +364,69 @@ def test_link_share_is_zero_without_link_errors_and_adds_to_the_pose_interval() 
     assert cal.uncertainty is not None and "link errors" in (cal.uncertainty.note or "")
     out = cal.to_dict()["robot_model"]["link_share"]
     assert out["included"] and len(out["X"]["std_translation_mm"]) == 3
+
+
+def test_pose_influence_is_the_leave_one_out_step_with_half_the_leverage_correction() -> None:
+    """``u_v = S^-1 J_v^T (I - H_v)^-1/2 r_v``: the leverage correction applied once more is the
+    exact leave-one-pose-out step of a linear problem (Woodbury), ``(S - J_v^T J_v)^-1 J_v^T
+    r_v``; and on white rows ``sum_v u_v u_v^T`` is unbiased for ``S^-1`` where the jackknife
+    ``sum_v d_v d_v^T`` is too wide (few rows per parameter, a prior in ``S``)."""
+    gen = np.random.default_rng(3)
+    n, g = 10, 20
+    J = gen.standard_normal((n, 6, g))
+    P = np.eye(g) * 0.5
+    S = np.einsum("nki,nkj->ij", J, J) + P
+    rows = gen.standard_normal((n, 6))
+    u = kinematics.pose_influence(J, rows, S)
+    C = np.linalg.inv(S)
+    for v in (0, 7):
+        H = np.eye(6) - J[v] @ C @ J[v].T
+        w, V = np.linalg.eigh(H)
+        root = V @ np.diag(w**-0.5) @ V.T
+        np.testing.assert_allclose(u[v], C @ J[v].T @ root @ rows[v], rtol=1e-9)
+        step = np.linalg.solve(S - J[v].T @ J[v], J[v].T @ rows[v])
+        np.testing.assert_allclose(C @ J[v].T @ root @ root @ rows[v], step, rtol=1e-8)
+    # white rows: theta_hat's spread about its mean given theta is the sandwich C (S - P) C
+    trials, hc2, jack = 400, np.zeros((g, g)), np.zeros((g, g))
+    for _ in range(trials):
+        r = gen.standard_normal((n, 6))  # residuals of white rows at the truth
+        theta = C @ np.einsum("nki,nk->i", J, r)
+        res = r - np.einsum("nkg,g->nk", J, theta)
+        u = kinematics.pose_influence(J, res, S)
+        hc2 += u.T @ u / trials
+        d = np.array([np.linalg.solve(S - J[v].T @ J[v], J[v].T @ res[v]) for v in range(n)])
+        jack += d.T @ d / trials
+    sandwich = C @ (S - P) @ C  # the covariance of theta_hat given theta: what both estimate
+    ratio_hc2 = np.trace(hc2) / np.trace(sandwich)
+    ratio_jack = np.trace(jack) / np.trace(sandwich)
+    assert 0.9 < ratio_hc2 < 1.1 < ratio_jack
+
+
+def test_the_sandwich_interval_is_floored_at_the_linearised_and_follows_the_scatter() -> None:
+    """``Uncertainty.over_poses(..., influence=u)``: kind ``sandwich``, the reported covariance
+    ``sum_v u_v u_v^T`` floored at the linearised one: the linearised itself for influences
+    that scatter less, the sandwich itself for influences that scatter more; and the link model
+    reports it, in the JSON too."""
+    gen = np.random.default_rng(5)
+    C = np.diag(np.r_[np.full(6, 1e-6), np.full(6, 4e-6)])
+    steps = 1e-3 * gen.standard_normal((30, 12))
+    small = Uncertainty.over_poses(
+        np.linalg.inv(C), C, steps, floored="test", influence=np.zeros((30, 12))
+    )
+    assert small.kind == "sandwich" and small.sandwich_X is not None
+    np.testing.assert_allclose(small.reported[0], C[:6, :6], rtol=1e-9)
+    u = 1e-2 * gen.standard_normal((30, 12))  # full rank, far above the floor
+    big = Uncertainty.over_poses(np.linalg.inv(C), C, steps, floored="test", influence=u)
+    np.testing.assert_allclose(big.reported[0], (u.T @ u)[:6, :6], rtol=1e-9)
+    jack = Uncertainty.over_poses(np.linalg.inv(C), C, steps, floored="test")
+    assert jack.kind == "jackknife" and jack.sandwich_X is None
+    d = rig("ur5e", 12, "eye-in-hand", 7)
+    cal = handeye.calibrate(
+        d["G"], d["C"], joints=d["q"], kinematics=d["chain"], robot_model="links"
+    )
+    assert cal.uncertainty is not None and cal.uncertainty.kind == "sandwich"
+    assert cal.uncertainty.sandwich_X is not None and cal.uncertainty.linearised_X is not None
+    floor = cal.covariance_X - cal.uncertainty.linearised_X
+    assert np.min(np.linalg.eigvalsh((floor + floor.T) / 2)) > -1e-9 * np.max(np.abs(floor))
+    out = cal.to_dict()["uncertainty"]
+    assert out["kind"] == "sandwich" and len(out["sandwich"]["X"]["std_translation_mm"]) == 3

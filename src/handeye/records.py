@@ -243,7 +243,11 @@ class Uncertainty:
     ``link_X``, ``link_Y`` (6, 6 each; None without them): the share of the robot's link errors
     that the fit held fixed (``G Sigma_E G^T``, :mod:`handeye.robot_model`), added to the
     covariances of the ``kind`` in :attr:`reported`; their 1-sigma are in the JSON's
-    ``robot_model.link_share``."""
+    ``robot_model.link_share``.
+
+    ``sandwich_X``, ``sandwich_Y`` (6, 6 each; None without): the leverage-corrected sandwich
+    over the views floored at the linearised covariance, the covariance of kind ``sandwich``
+    (:func:`~handeye.estimation.kinematics.pose_influence`: the link model's interval)."""
 
     kind: UncertaintyKind
     over: str
@@ -257,6 +261,8 @@ class Uncertainty:
     note: str | None = None
     link_X: Array | None = None
     link_Y: Array | None = None
+    sandwich_X: Array | None = None
+    sandwich_Y: Array | None = None
 
     @property
     def adequate(self) -> bool:
@@ -266,11 +272,10 @@ class Uncertainty:
     def reported(self) -> tuple[Array | None, Array | None]:
         """The covariances of X and Y of the ``kind`` reported (6, 6 each), with the link
         errors' share when there is one."""
-        pair = (
-            (self.linearised_X, self.linearised_Y)
-            if self.kind == "linearised"
-            else (self.jackknife_X, self.jackknife_Y)
-        )
+        pair = {
+            "linearised": (self.linearised_X, self.linearised_Y),
+            "sandwich": (self.sandwich_X, self.sandwich_Y),
+        }.get(self.kind, (self.jackknife_X, self.jackknife_Y))
         if self.link_X is None or self.link_Y is None:
             return pair
         X, Y = pair
@@ -298,18 +303,26 @@ class Uncertainty:
         deficiency: int = 0,
         *,
         floored: str | None = None,
+        influence: Array | None = None,
     ) -> Uncertainty:
         """The test over the poses of a fit of (X, Y): its information and covariance (12, 12)
         and its one-step leave-one-pose-out steps (n, 12); the linearised covariance while the
         model is adequate, else the jackknife over the poses. With ``floored`` (the reason, for
         the note), the jackknife floored at the linearised covariance whatever the test
-        (:func:`~handeye.estimation.uncertainty.floored_jackknife`)."""
+        (:func:`~handeye.estimation.uncertainty.floored_jackknife`); with ``influence`` too (the
+        poses' leverage-corrected influences (n, 12),
+        :func:`~handeye.estimation.kinematics.pose_influence`), the sandwich ``sum_v u_v u_v^T``
+        floored at it instead, the kind ``sandwich``: the jackknife inflates each pose's residual
+        by its leverage twice over, which at few poses and many parameters widens it (the
+        floored jackknife stays in the record)."""
         n = len(leave_one_out)
         C_J = jackknife_covariance(leave_one_out)
         statistic, _ = adequacy_statistic(information, C_J, n_fixed=deficiency)
         bound = adequacy_bound(n)
         if floored:
             C_J = floored_jackknife(covariance, C_J)
+        if floored and influence is not None:
+            return cls._sandwich(covariance, influence, deficiency, floored, statistic, bound, C_J)
         lin = undetermined_covariance(covariance, deficiency)
         jack = undetermined_covariance(C_J, deficiency)
         adequate = statistic <= bound
@@ -338,6 +351,39 @@ class Uncertainty:
             note=note,
         )
 
+    @classmethod
+    def _sandwich(
+        cls,
+        covariance: Array,
+        influence: Array,
+        deficiency: int,
+        floored: str,
+        statistic: float,
+        bound: float,
+        C_J: Array,
+    ) -> Uncertainty:
+        """:meth:`over_poses` with the floored sandwich of the influences (its docstring)."""
+        C_S = floored_jackknife(covariance, influence.T @ influence)
+        lin, jack, sand = (undetermined_covariance(C, deficiency) for C in (covariance, C_J, C_S))
+        note = (
+            "the reported 1-sigma is the leverage-corrected sandwich over the poses floored at "
+            f"the linearised covariance: {floored}"
+        )
+        return cls(
+            kind="sandwich",
+            over="poses",
+            n=len(influence),
+            statistic=statistic,
+            bound=bound,
+            linearised_X=lin[0:6, 0:6],
+            linearised_Y=lin[6:12, 6:12],
+            jackknife_X=jack[0:6, 0:6],
+            jackknife_Y=jack[6:12, 6:12],
+            note=note,
+            sandwich_X=sand[0:6, 0:6],
+            sandwich_Y=sand[6:12, 6:12],
+        )
+
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {
             "kind": self.kind,
@@ -351,6 +397,8 @@ class Uncertainty:
             "linearised": _sigmas(self.linearised_X, self.linearised_Y),
             "jackknife": _sigmas(self.jackknife_X, self.jackknife_Y),
         }
+        if self.sandwich_X is not None:
+            out["sandwich"] = _sigmas(self.sandwich_X, self.sandwich_Y)
         if self.note:
             out["note"] = self.note
         return out

@@ -11,10 +11,11 @@ Gaussian prior whose size is estimated too (empirical Bayes); each pose's camera
 predicted by the fit without it (one Gauss-Newton step) and the link model is chosen only when
 it predicts better by more than one standard error of the difference. The result carries the
 choice, the held-out figures of both and the link errors (``robot_model`` in the JSON); with
-the link model chosen, X, Y, their covariance (marginal over the link errors; the jackknife over
-the poses when the adequacy test fails) and the residuals are those of its fit, and the flange
-poses those of the corrected chain. The part of the arm's error that is the same at every pose
-in the flange frame (or the base frame) stays in X (Y): no data can tell it from them.
+the link model chosen, X, Y, their covariance (marginal over the link errors, floored by the
+poses' scatter: the leverage-corrected sandwich) and the residuals are those of its fit, and
+the flange poses those of the corrected chain. The part of the arm's error that is the same at
+every pose in the flange frame (or the base frame) stays in X (Y): no data can tell it from
+them.
 
 With the poses as reported chosen (under ``"auto"``), the link errors the prior's estimated
 sizes allow are a bias of the pose fit that its covariance does not hold: their share
@@ -82,11 +83,11 @@ ROBOT_MODELS = ("auto", "poses", "links")
 CONSISTENCY_DEG, CONSISTENCY_MM = 0.1, 1.0
 
 
-#: Why the link model's 1-sigma are the jackknife over the poses floored at the linearised
-#: covariance (benchmarks.md, "The robot's link model"): its prior describes a real arm's errors
-#: only roughly; on the simulated arms (20 poses, 200 sets per configuration, the link model
-#: always) the linearised covariance alone held the effective truth in 85.5-91.0% of the sets,
-#: the floored jackknife in 92.5-97.0%.
+#: Why the link model's 1-sigma are the poses' scatter (the leverage-corrected sandwich,
+#: :func:`~handeye.estimation.kinematics.pose_influence`) floored at the linearised covariance
+#: (benchmarks.md, "The robot's link model", "Ten poses"): its prior describes a real arm's
+#: errors only roughly and the linearised covariance alone holds the effective truth too
+#: rarely; the jackknife in place of the sandwich is too wide at 10 poses.
 FLOORED = (
     "the link model's prior describes the arm's errors only roughly, and the poses' scatter "
     "shows what it misses"
@@ -286,7 +287,7 @@ def with_robot_model(
         )
     fit = choice.fits[chosen]
     uncertainty = Uncertainty.over_poses(
-        fit.information, fit.covariance, fit.leave_one_out, floored=FLOORED
+        fit.information, fit.covariance, fit.leave_one_out, floored=FLOORED, influence=fit.influence
     )
     G = chain.forward(joints, fit.errors)
     loss = cal.refinement.loss if cal.refinement is not None else "none"

@@ -77,6 +77,7 @@ __all__ = [
     "estimate_prior",
     "fit_links",
     "link_information",
+    "pose_influence",
 ]
 
 Array = NDArray[np.float64]
@@ -273,6 +274,7 @@ class LinkFit:
     iterations: int
     converged: bool
     cost: float
+    influence: Array | None = None
 
 
 def _basis(axis: Array) -> Array:
@@ -470,6 +472,7 @@ def fit_links(
     groups = np.r_[np.arange(n), np.full(problem.k, n)].astype(np.int64)
     steps = leave_one_out(problem, sol, fixed=fixed, groups=groups)[:n]
     lin = problem.linearize(sol.state, sol.evaluation)
+    influence = pose_influence(lin.Jg[:n], sol.evaluation.rows[:n], sol.reduced.S, fixed)
     held = sol.evaluation.rows[:n] + np.einsum("nkg,ng->nk", lin.Jg[:n], steps)
     held *= problem._scale() / np.repeat(np.asarray(metric, dtype=np.float64), 3)
     cov = covariance_of(sol.reduced.S, fixed)[:12, :12]
@@ -487,7 +490,27 @@ def fit_links(
         iterations=sol.report.iterations,
         converged=sol.report.converged,
         cost=sol.report.cost,
+        influence=influence[:, :12],
     )
+
+
+def pose_influence(J: Array, rows: Array, S: Array, fixed: Array | None = None) -> Array:
+    r"""Each pose's leverage-corrected influence on the fit (n, g): ``u_v = S^{-1} J_v^T
+    (I - H_v)^{-1/2} r_v`` with ``J_v`` (6, g), ``r_v`` (6,) pose ``v``'s whitened camera rows
+    and their Jacobian, ``S`` the reduced normal equations (the prior's rows in it, the gauge
+    ``fixed`` held) and ``H_v = J_v S^{-1} J_v^T`` the pose's block of the hat matrix. The
+    one-step leave-one-out step is ``d_v = S^{-1} J_v^T (I - H_v)^{-1} r_v`` (Woodbury): its
+    jackknife ``sum_v d_v d_v^T`` is the sandwich with each pose's residual inflated by
+    ``(I - H_v)^{-1}``, twice the ``(I - H_v)^{-1/2}`` that makes ``E[r_v r_v^T] = I - H_v``
+    whole (white rows), so it is biased upward by the leverages, which are large at few poses
+    (``12 + 6 (dof - 1)`` parameters against ``6 n`` rows). ``sum_v u_v u_v^T`` is the
+    sandwich that is unbiased under the model (MacKinnon and White's HC2, by blocks)."""
+    C = covariance_of(S, fixed)
+    H = np.eye(J.shape[1]) - J @ C @ np.swapaxes(J, 1, 2)
+    w, V = np.linalg.eigh((H + np.swapaxes(H, 1, 2)) / 2)
+    root = np.einsum("nij,nj,nkj->nik", V, 1.0 / np.sqrt(np.clip(w, 1e-6, None)), V)
+    g = np.einsum("nki,nkl,nl->ni", J, root, rows)
+    return np.asarray(g @ C, dtype=np.float64)
 
 
 def link_information(
