@@ -74,7 +74,7 @@ def interval_variants(cal: Any, links: Any, truth: np.ndarray) -> dict[str, Any]
     RMS 1-sigma of the translation of X reported to that of ``current``)."""
     u = cal.uncertainty
     e = tangent_error(cal.X, truth)
-    base = u.linearised_X if u.kind == "linearised" else u.jackknife_X
+    base = {"linearised": u.linearised_X, "sandwich": u.sandwich_X}.get(u.kind, u.jackknife_X)
     share = u.link_X if u.link_X is not None else np.zeros((6, 6))
     covs = {
         "reported": cal.covariance_X,
@@ -87,6 +87,13 @@ def interval_variants(cal: Any, links: Any, truth: np.ndarray) -> dict[str, Any]
     }
     out["widened"] = float(np.sqrt(np.trace(cal.covariance_X[3:, 3:]) / np.trace(base[3:, 3:])))
     return out
+
+
+def choice_figures(cal: Any) -> tuple[float, float]:
+    """The held-out difference of the link model against the poses (sum over the poses of the
+    whitened squared errors) and its standard error, from the record of a joints result."""
+    links = next(c for c in cal.robot_model.candidates if c["name"] == "links")
+    return float(links["difference"]), float(links["standard_error"])
 
 
 def run_set(task: tuple[str, str, int, str, int]) -> dict[str, Any]:
@@ -115,6 +122,10 @@ def run_set(task: tuple[str, str, int, str, int]) -> dict[str, Any]:
         estimates[name] = cal.X
         e = tangent_error(cal.X, d.effective_X)
         out["inside"][name] = float(e @ np.linalg.pinv(cal.covariance_X) @ e) <= CHI2_6_95
+        if name == "links" and cal.uncertainty is not None:  # the floored jackknife: before
+            jack = cal.uncertainty.jackknife_X
+            out["links_jackknife"] = float(e @ np.linalg.pinv(jack) @ e) <= CHI2_6_95
+            out["held_out"] = choice_figures(cal)
         if name == "links" and "joints" in estimates and np.all(np.isfinite(estimates["joints"])):
             out["variants"] = interval_variants(joints_cal, cal, d.effective_X)
     for name, X in opencv_all(d.T_base_gripper, d.T_cam_target, setup).items():
@@ -177,9 +188,10 @@ def intervals(cells: list[tuple[tuple[str, str, int], list[dict[str, Any]]]]) ->
     head = " | ".join(INTERVALS)
     print(
         f"| arm | setup | poses | poses chosen | all sets: {head} | poses chosen: {head} | "
-        "translation 1-sigma widened by the share, poses chosen (median) |"
+        "translation 1-sigma widened by the share, poses chosen (median) | "
+        "links: floored jackknife (before) |"
     )
-    print("|---|---|---:|---:|" + "---:|" * (2 * len(INTERVALS) + 1))
+    print("|---|---|---:|---:|" + "---:|" * (2 * len(INTERVALS) + 2))
     for (arm, setup, n), results in cells:
         rows = [r for r in results if "variants" in r]
         chosen = [r for r in rows if r["chosen"] == "poses"]
@@ -192,9 +204,40 @@ def intervals(cells: list[tuple[tuple[str, str, int], list[dict[str, Any]]]]) ->
             )
 
         widened = np.median([r["variants"]["widened"] for r in chosen]) if chosen else np.nan
+        before = 100 * np.mean([r.get("links_jackknife", False) for r in results])
         print(
             f"| {arm} | {setup} | {n} | {len(chosen)} | {share(rows)} | {share(chosen)} | "
-            f"{widened:.2f}x |"
+            f"{widened:.2f}x | {before:.1f} |"
+        )
+    rules(cells)
+
+
+def rules(cells: list[tuple[tuple[str, str, int], list[dict[str, Any]]]]) -> None:
+    """What two choice rules give, from the same held-out figures: the one-standard-error rule
+    (the link model when it predicts the held-out poses better by more than the standard error
+    of the difference: what ``robot_model="auto"`` does) and the plain held-out rule (the link
+    model when it predicts them better at all): the share of sets where each takes the link
+    model, and the median X translation error against ``X_eff`` of the X each gives (``links``'
+    X or ``auto``'s, which is the X of the poses as reported)."""
+    print("\n### The choice rules: link model taken (%) and X translation against X_eff (mm)\n")
+    print(
+        "| arm | setup | poses | one-SE rule: links | one-SE rule: X mm | plain held-out: links | "
+        "plain held-out: X mm | links always: X mm | poses always: X mm |"
+    )
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|")
+    for (arm, setup, n), results in cells:
+        rows = [r for r in results if "held_out" in r]
+        if not rows:
+            continue
+        diff = np.array([r["held_out"] for r in rows])
+        err = {k: np.array([r["errors"]["effective"][k][1] for r in rows]) for k in OURS}
+        cells_out = []
+        for take in (diff[:, 0] < -diff[:, 1], diff[:, 0] < 0):
+            picked = np.where(take, err["links"], err["auto"])
+            cells_out.append(f"{100 * np.mean(take):.0f} | {np.nanmedian(picked):.3f}")
+        print(
+            f"| {arm} | {setup} | {n} | {' | '.join(cells_out)} | "
+            f"{np.nanmedian(err['links']):.3f} | {np.nanmedian(err['auto']):.3f} |"
         )
 
 
