@@ -259,8 +259,9 @@ class LinkFit:
     the nominal chain), the camera noise levels it estimated (rad, m), the prior (None: links
     held nominal), the covariance of
     ``(X, Y)`` (12, 12) with the link errors marginalised, the one-step leave-one-pose-out
-    steps of ``(X, Y)`` (n, 12) and the held-out squared errors ``held_out`` (n,) in the common
-    metric of the choice."""
+    steps of ``(X, Y)`` (n, 12), the held-out squared errors ``held_out`` (n,) in the common
+    metric of the choice, and each pose's leverage-corrected ``influence`` on ``(X, Y)`` (n, 12;
+    :func:`pose_influence`)."""
 
     X: Array
     Y: Array
