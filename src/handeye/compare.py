@@ -53,7 +53,8 @@ each side's own record, derived rather than fitted:
   and ``Cov(p_hat)`` the inverse of the REML information ``1/2 tr(P D_k P D_l)`` (``P`` the
   residual projector): the side's ``perturbations`` ``E_j = sum_k dC/dp_k W^1/2_kj``,
   ``Delta = sum_j xi_j E_j``, ``xi ~ N(0, I)``;
-- a jackknife over ``n`` views: a Wishart law with ``nu = n - 1`` degrees of freedom,
+- a jackknife over ``n`` views (or the link model's sandwich over ``n`` poses): a Wishart law
+  with ``nu = n - 1`` degrees of freedom,
   ``E[(tr D)^2] = 2 tr(Q^2) / nu``, ``E[tr D^2] = (tr(Q)^2 + tr(Q^2)) / nu`` with ``Q = C^-1/2
   C_side C^-1/2``;
 - noise levels given: none.
@@ -401,10 +402,11 @@ def _noise_terms(calibration: Any, C: Array) -> tuple[Array, Array]:
 
 
 def _jackknife_dof(calibration: Any) -> float:
-    """``n - 1`` for a covariance that is a jackknife over ``n`` views, else ``inf``."""
+    """``n - 1`` for a covariance that is a sum over ``n`` views (a jackknife, or the link
+    model's sandwich of their influences: the same Wishart form), else ``inf``."""
     cal = _pose_level(calibration)
     u = cal.uncertainty if cal is not None else None
-    if u is not None and u.kind == "jackknife" and u.n > 1:
+    if u is not None and u.kind in ("jackknife", "sandwich") and u.n > 1:
         return float(u.n - 1)
     return float("inf")
 

@@ -82,7 +82,14 @@ import numpy.typing as npt
 from numpy.typing import NDArray
 
 from handeye.errors import InputError
-from handeye.estimation.kinematics import PRIOR_START, Chain, Prior, link_information
+from handeye.estimation.kinematics import (
+    PRIOR_START,
+    Chain,
+    Prior,
+    link_information,
+    prior_dict,
+    prior_from_dict,
+)
 from handeye.estimation.model import NoiseModel
 from handeye.geometry import matrix_from_rotvec, rotvec_from_matrix, transform_from
 from handeye.geometry.se3 import RandomLike, _rng, transform_inverse
@@ -258,13 +265,7 @@ class Plan:
             "model": self.model,
             "joints": None if self.joints is None else self.joints.tolist(),
             "joint_names": list(self.joint_names),
-            "link_prior": None
-            if self.link_prior is None
-            else {
-                "offset_deg": float(np.degrees(self.link_prior[0])),
-                "tilt_deg": float(np.degrees(self.link_prior[1])),
-                "translation_mm": 1e3 * self.link_prior[2],
-            },
+            "link_prior": None if self.link_prior is None else prior_dict(self.link_prior),
         }
 
     def __str__(self) -> str:
@@ -421,12 +422,7 @@ def _link_sizes(
         (c for c in record.candidates if c["name"] == "links"), None
     )  # fmt: skip
     if record is not None and links is not None and links["prior"] is not None:
-        p = links["prior"]
-        prior: Prior = (
-            float(np.radians(p["offset_deg"])),
-            float(np.radians(p["tilt_deg"])),
-            p["translation_mm"] / 1e3,
-        )
+        prior = prior_from_dict(links["prior"])
         return levels, prior, record.errors, "the link prior's sizes as the calibration estimated"
     return (
         levels,

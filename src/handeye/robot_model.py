@@ -53,6 +53,7 @@ from handeye.estimation.kinematics import (
     link_covariance,
     pose_sensitivity,
     prior_covariance,
+    prior_dict,
 )
 from handeye.estimation.reprojection import CornerProblem, ReprojectionFit
 from handeye.geometry import rotation_distance, rotvec_from_matrix, translation_distance
@@ -213,13 +214,7 @@ def _record(chain: Chain, choice: RobotModelChoice, mode: str, chosen: str, why:
         candidates.append(
             {
                 "name": name,
-                "prior": None
-                if fit.prior is None
-                else {
-                    "offset_deg": float(np.degrees(fit.prior[0])),
-                    "tilt_deg": float(np.degrees(fit.prior[1])),
-                    "translation_mm": 1e3 * fit.prior[2],
-                },
+                "prior": None if fit.prior is None else prior_dict(fit.prior),
                 "held_out_sum": float(np.sum(fit.held_out)),
                 "difference": total,
                 "standard_error": se,

@@ -30,6 +30,7 @@ and the poses as reported by held-out prediction.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import cast
 
@@ -78,6 +79,8 @@ __all__ = [
     "fit_links",
     "link_information",
     "pose_influence",
+    "prior_dict",
+    "prior_from_dict",
 ]
 
 Array = NDArray[np.float64]
@@ -248,6 +251,23 @@ PRIOR_RANGE: tuple[Prior, Prior] = (
     (float(np.radians(1e-3)), float(np.radians(1e-3)), 1e-6),
     (float(np.radians(1.0)), float(np.radians(1.0)), 1e-2),
 )
+
+
+def prior_dict(prior: Prior) -> dict[str, float]:
+    """A prior's sizes in the JSON's units: ``offset_deg``, ``tilt_deg``, ``translation_mm``."""
+    return {
+        "offset_deg": float(np.degrees(prior[0])),
+        "tilt_deg": float(np.degrees(prior[1])),
+        "translation_mm": 1e3 * prior[2],
+    }
+
+
+def prior_from_dict(d: Mapping[str, float]) -> Prior:
+    """The inverse of :func:`prior_dict` (radians, radians, metres)."""
+    offset, tilt = float(np.radians(d["offset_deg"])), float(np.radians(d["tilt_deg"]))
+    return offset, tilt, d["translation_mm"] / 1e3
+
+
 #: The outer loop of the prior's estimate: at most so many rounds, until it moves by less than
 #: the tolerance (relative).
 PRIOR_ROUNDS, PRIOR_TOLERANCE = 10, 0.02

@@ -382,6 +382,14 @@ def _fit(result: CalibrationResult) -> list[Item]:
     ]
 
 
+#: The covariances over the views (``uncertainty.kind``), in words.
+_SPREAD = {
+    "jackknife": "the jackknife",
+    "sandwich": "the leverage-corrected sandwich",
+    "bootstrap": "the bootstrap",
+}
+
+
 def _precision(cal: Calibration) -> tuple[str, str]:
     """How well the hand-eye transform is known: a level (``ok`` within :data:`GOOD`, ``info``
     within :data:`USABLE` or without uncertainty from the method, ``warn`` beyond, ``problem``
@@ -415,12 +423,11 @@ def _precision_items(result: CalibrationResult) -> list[Item]:
         if result.corner_refinement is not None
         else "the maximum-likelihood fit at the noise levels below"
     )
-    kind = cal.uncertainty.kind if cal.uncertainty is not None else "linearised"
-    source = (
-        f"the jackknife over the {cal.uncertainty.over} (the noise model does not fit)"
-        if cal.uncertainty is not None and kind == "jackknife"
-        else f"the covariance of {fit}"
-    )
+    u = cal.uncertainty
+    source = f"the covariance of {fit}"
+    if u is not None and u.kind in _SPREAD:
+        misfit = "" if u.adequate else " (the noise model does not fit)"
+        source = f"{_SPREAD[u.kind]} over the {u.over}{misfit}"
     detail = (
         f"1\u03c3 per axis from {source}. Good within {GOOD[0]} deg / "
         f"{GOOD[1]} mm, usable within {USABLE[0]} deg / {USABLE[1]} mm."
@@ -452,13 +459,14 @@ def _adequacy(cal: Calibration) -> list[Item]:
     )
     if u.adequate:
         return [Item("ok", "The noise model fits the data", figure, key="adequacy")]
+    spread = _SPREAD.get(u.kind, "the jackknife")
     return [
         Item(
             "warn",
-            "The noise model does not fit: the 1\u03c3 are the jackknife's",
+            f"The noise model does not fit: the 1\u03c3 are {spread}'s",
             f"{figure} Errors that are not white (robot kinematics, compliance, a focal length or "
             "board size off) make the linearised covariance optimistic; the reported 1\u03c3 "
-            "is the jackknife over the views instead.",
+            f"is {spread} over the views instead.",
             "look for a systematic error: a wrong board size or focal length (try --scale auto), "
             "a robot that needs its kinematics calibrated, a camera that moved on its mount",
             "adequacy",
