@@ -259,6 +259,8 @@ def test_report_shows_the_robot_model() -> None:
     assert "link errors are estimated with X and Y" in html
     assert "Largest link error: between joint_" in html
     assert "robot model (links): links (link errors of about" in str(cal)
+    assert cal.uncertainty is not None and cal.uncertainty.kind == "sandwich"
+    assert "from the leverage-corrected sandwich over the poses" in html  # the covariance named
 
 
 def test_compare_takes_the_link_models_own_covariance() -> None:
@@ -271,6 +273,9 @@ def test_compare_takes_the_link_models_own_covariance() -> None:
     b = handeye.calibrate(d["G"][20:], d["C"][20:], **{**kw, "joints": d["q"][20:]})
     same = handeye.compare(a, b)
     assert not same.moved
+    # the sandwich over 20 poses is an estimate of n - 1 = 19 degrees of freedom: an F law
+    assert a.uncertainty is not None and a.uncertainty.kind == "sandwich"
+    assert np.isfinite(same.X.denominator_dof) and np.isfinite(same.total.denominator_dof)
     from handeye.compare import covariance_dict
 
     assert covariance_dict(a)["covariance"]["correlations"] == "within X and within Y"
