@@ -500,6 +500,30 @@ def report(rows: list[dict], asked: int, draws: int) -> None:
             print(f"- {arm}: {len(sel)} rigs, planned/random translation sigma median {ratio:.3f}")
 
 
+def paired(first: str, second: str) -> None:
+    """Two runs' ``--rows`` on the same rigs, rig by rig: the geometric mean of second / first
+    of each measured 1-sigma and its standard error (the random designs, drawn the same way
+    for every criterion, must come out 1.000), over all rigs and per arm and setup."""
+    import json
+
+    a, b = ({r["seed"]: r for r in json.loads(Path(f).read_text())} for f in (first, second))
+    seeds = sorted(set(a) & set(b))
+    keys = [k for k in a[seeds[0]] if k.startswith(("planned_", "random_"))]
+    groups = {"all": seeds}
+    for s in seeds:
+        groups.setdefault(f"{a[s]['arm']} {a[s]['setup']}", []).append(s)
+    print(f"\n{second} / {first}, rig by rig (geometric mean +- its standard error):\n")
+    print("| rigs | n | " + " | ".join(keys) + " |")
+    print("|---|---|" + "---|" * len(keys))
+    for name, ss in groups.items():
+        cells = []
+        for k in keys:
+            r = np.log([b[s][k] / a[s][k] for s in ss])
+            g = float(np.exp(r.mean()))
+            cells.append(f"{g:.3f} +- {g * r.std(ddof=1) / np.sqrt(len(r)):.3f}")
+        print(f"| {name} | {len(ss)} | " + " | ".join(cells) + " |")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--rigs", type=int, default=100)
@@ -518,11 +542,15 @@ def main() -> None:
                         help="instead of the Monte Carlo: the lower bound of any 10 poses (the "
                         "convex relaxation of A-optimal design), both models")  # fmt: skip
     parser.add_argument("--rows", metavar="FILE", help="also write each rig's figures (JSON)")
+    parser.add_argument("--paired", nargs=2, metavar=("FIRST", "SECOND"),
+                        help="instead of a run: two runs' --rows compared rig by rig")  # fmt: skip
     parser.add_argument(
         "--smoke", action="store_true",
         help="2 rigs (1 with --model links or --bound), 2 draws, one process",
     )  # fmt: skip
     args = parser.parse_args()
+    if args.paired:
+        return paired(*args.paired)
     light = args.bound or args.model == "links"  # the smoke of these modes: one rig
     rigs, draws = ((1 if light else 2), 2) if args.smoke else (args.rigs, args.draws)
     processes = 1 if args.smoke else args.processes

@@ -120,6 +120,8 @@ def test_a_plan_on_the_link_model(recorded):
     q = handeye.plan(calibration=cal, inverse=ik(), n_poses=6, constraints=CONSTRAINTS,
                      candidates=600, rng=1)  # fmt: skip
     assert q.model == "poses" and q.joints is not None and q.link_prior is None
+    # the default criterion per model (planning.DEFAULT_CRITERION: measured, docs/benchmarks.md)
+    assert (p.criterion, q.criterion) == ("AX", "D")
 
 
 def test_bad_combinations_are_refused(recorded):
@@ -229,3 +231,24 @@ def test_the_bound_benchmark_runs():
     out = run_benchmark("planning.py", "--smoke", "--bound", "--no-exchange", "--edges", "0")
     assert "rigs where even the bound is above random 30" in out, out
     assert "| links | translation (mm) |" in out, out
+
+
+def test_the_paired_comparison_of_two_runs(tmp_path):
+    """``planning.py --paired A B``: B / A rig by rig, as a geometric mean (here exactly 0.5
+    for the planned designs and 1 for the random ones)."""
+    import json
+
+    from test_benchmarks import run_benchmark
+
+    rows = [
+        {"seed": s, "arm": "ur5e", "setup": "eye-in-hand", "planned_auto_rot_deg": 1.0 + s,
+         "random_auto_rot_deg": 2.0 + s}
+        for s in range(4)
+    ]  # fmt: skip
+    half = [{**r, "planned_auto_rot_deg": r["planned_auto_rot_deg"] / 2} for r in rows]
+    (tmp_path / "a.json").write_text(json.dumps(rows))
+    (tmp_path / "b.json").write_text(json.dumps(half))
+    out = run_benchmark(
+        "planning.py", "--paired", str(tmp_path / "a.json"), str(tmp_path / "b.json")
+    )
+    assert "| all | 4 | 0.500 +- 0.000 | 1.000 +- 0.000 |" in out, out

@@ -25,12 +25,14 @@ the rotation limit (from the mean recorded orientation) or rejected by a ``feasi
 (e.g. the arm's inverse kinematics) are dropped. The poses are chosen GREEDILY, one at a time,
 each the candidate that most improves the criterion given the information so far ``M``:
 
-- ``"D"`` (D-optimal, the default): the largest gain of ``log det``, ``log det(I_6 + F^T M^-1
-  F)`` (the matrix determinant lemma): the volume of the joint confidence region of X and Y;
+- ``"D"`` (D-optimal, the default on the poses): the largest gain of ``log det``, ``log
+  det(I_6 + F^T M^-1 F)`` (the matrix determinant lemma): the volume of the joint confidence
+  region of X and Y;
 - ``"DX"`` (D-optimal on X alone, Ds-optimal): the smallest ``log det`` of the covariance of
   X after the pose (Y marginalised; Woodbury update of ``M^-1``);
-- ``"AX"`` (A-optimal on X): the smallest trace of the covariance of X after the pose, its
-  rotation scaled by ``lever_m`` as for ``"worst"``: the mean squared error of X;
+- ``"AX"`` (A-optimal on X, the default on the link model): the smallest trace of the
+  covariance of X after the pose, its rotation scaled by ``lever_m`` as for ``"worst"``: the
+  mean squared error of X;
 - ``"worst"``: the smallest largest eigenvalue of the covariance of X after the pose (Woodbury
   update), its rotation scaled by ``lever_m`` (a rotation error seen as the displacement it
   causes at the camera-target distance), so the worst direction of X, in metres.
@@ -97,6 +99,7 @@ from handeye.result import Calibration
 
 __all__ = [
     "CRITERIA",
+    "DEFAULT_CRITERION",
     "DesignModel",
     "Hint",
     "Plan",
@@ -114,6 +117,13 @@ Criterion = Literal["D", "DX", "AX", "worst"]
 CRITERIA: tuple[str, ...] = ("D", "DX", "AX", "worst")
 Feasible = Callable[[Array], NDArray[np.bool_]]
 Inverse = Callable[[Array], tuple[Array, NDArray[np.bool_]]]
+
+#: The default criterion per model, chosen by the measured (Monte Carlo) error of X of the
+#: designs, paired rig by rig (docs/benchmarks.md, "Planning"): on the poses A-optimal and
+#: D-optimal are equal within 1-2.4 standard errors, so D stays; on the link model A-optimal's
+#: designs are 0.95 (rotation) and 0.91 (translation) of D-optimal's, 2.2 and 4.6 standard
+#: errors, over 100 rigs.
+DEFAULT_CRITERION: dict[str, Criterion] = {"poses": "D", "links": "AX"}
 
 #: The search's defaults: Fedorov's exchange after the greedy choice, and the fraction of the
 #: candidates drawn on the constraints' edges (docs/benchmarks.md, "Plan, compare, batch").
@@ -778,7 +788,7 @@ def plan(
     X: npt.ArrayLike | None = None,
     Y: npt.ArrayLike | None = None,
     noise: NoiseModel | None = None,
-    criterion: Criterion = "D",
+    criterion: Criterion | None = None,
     constraints: ViewConstraints | None = None,
     feasible: Feasible | None = None,
     kinematics: Chain | None = None,
@@ -809,7 +819,8 @@ def plan(
         :func:`nominal_geometry`) and noise (default :data:`DEFAULT_NOISE`).
     criterion:
         ``"D"`` (D-optimal on X and Y), ``"DX"`` (on X alone), ``"AX"`` (A-optimal on X) or
-        ``"worst"`` (the worst direction of X).
+        ``"worst"`` (the worst direction of X); default :data:`DEFAULT_CRITERION` of the model
+        (``"D"`` on the poses, ``"AX"`` on the link model).
     constraints:
         The view, workspace and rotation constraints (:class:`ViewConstraints`).
     feasible:
@@ -853,6 +864,8 @@ def plan(
     start = time.perf_counter()
     if n_poses < 1:
         raise InputError(f"n_poses must be at least 1; got {n_poses}")
+    if criterion is None:
+        criterion = DEFAULT_CRITERION["poses" if kinematics is None else "links"]
     if criterion not in CRITERIA:
         raise InputError(f"unknown criterion {criterion!r}; expected one of: {', '.join(CRITERIA)}")
     if target is not None and not (target[0] > 0 and target[1] > 0):

@@ -81,10 +81,10 @@ def add_parser(commands: Any) -> None:
     p.add_argument(
         "--criterion",
         choices=CRITERIA,
-        default="D",
+        default=None,
         help="D-optimal on X and Y (D), on X alone (DX), A-optimal on X (AX: the trace of its "
         "covariance, rotations at the lever of the mean distance), or the worst direction of "
-        "X (worst)",
+        "X (worst); default D, and AX on the link model (--joints)",
     )
     p.add_argument(
         "--exchange", action=argparse.BooleanOptionalAction, default=PLAN_EXCHANGE,
