@@ -864,8 +864,7 @@ def plan(
     start = time.perf_counter()
     if n_poses < 1:
         raise InputError(f"n_poses must be at least 1; got {n_poses}")
-    if criterion is None:
-        criterion = DEFAULT_CRITERION["poses" if kinematics is None else "links"]
+    criterion = criterion or DEFAULT_CRITERION["poses" if kinematics is None else "links"]
     if criterion not in CRITERIA:
         raise InputError(f"unknown criterion {criterion!r}; expected one of: {', '.join(CRITERIA)}")
     if target is not None and not (target[0] > 0 and target[1] > 0):
