@@ -319,27 +319,33 @@ class Uncertainty:
         C_J = jackknife_covariance(leave_one_out)
         statistic, _ = adequacy_statistic(information, C_J, n_fixed=deficiency)
         bound = adequacy_bound(n)
+        adequate = statistic <= bound
+        sandwich = None
+        kind: UncertaintyKind
         if floored:
             C_J = floored_jackknife(covariance, C_J)
-        if floored and influence is not None:
-            return cls._sandwich(covariance, influence, deficiency, floored, statistic, bound, C_J)
-        lin = undetermined_covariance(covariance, deficiency)
-        jack = undetermined_covariance(C_J, deficiency)
-        adequate = statistic <= bound
-        note = None
-        if floored:
-            note = (
-                "the reported 1-sigma is the jackknife over the poses floored at the linearised "
+            spread = "jackknife"
+            if influence is not None:
+                sandwich = floored_jackknife(covariance, influence.T @ influence)
+                spread = "leverage-corrected sandwich"
+            kind = "sandwich" if sandwich is not None else "jackknife"
+            note: str | None = (
+                f"the reported 1-sigma is the {spread} over the poses floored at the linearised "
                 f"covariance: {floored}"
             )
         elif not adequate:
+            kind = "jackknife"
             note = (
                 f"the poses scatter {statistic:.1f} times more than the noise model predicts "
                 f"(bound {bound:.2f} at {n} poses): the reported 1-sigma is the jackknife over "
                 "the poses"
             )
+        else:
+            kind, note = "linearised", None
+        lin, jack = (undetermined_covariance(C, deficiency) for C in (covariance, C_J))
+        sand = None if sandwich is None else undetermined_covariance(sandwich, deficiency)
         return cls(
-            kind="linearised" if adequate and not floored else "jackknife",
+            kind=kind,
             over="poses",
             n=n,
             statistic=statistic,
@@ -349,39 +355,8 @@ class Uncertainty:
             jackknife_X=jack[0:6, 0:6],
             jackknife_Y=jack[6:12, 6:12],
             note=note,
-        )
-
-    @classmethod
-    def _sandwich(
-        cls,
-        covariance: Array,
-        influence: Array,
-        deficiency: int,
-        floored: str,
-        statistic: float,
-        bound: float,
-        C_J: Array,
-    ) -> Uncertainty:
-        """:meth:`over_poses` with the floored sandwich of the influences (its docstring)."""
-        C_S = floored_jackknife(covariance, influence.T @ influence)
-        lin, jack, sand = (undetermined_covariance(C, deficiency) for C in (covariance, C_J, C_S))
-        note = (
-            "the reported 1-sigma is the leverage-corrected sandwich over the poses floored at "
-            f"the linearised covariance: {floored}"
-        )
-        return cls(
-            kind="sandwich",
-            over="poses",
-            n=len(influence),
-            statistic=statistic,
-            bound=bound,
-            linearised_X=lin[0:6, 0:6],
-            linearised_Y=lin[6:12, 6:12],
-            jackknife_X=jack[0:6, 0:6],
-            jackknife_Y=jack[6:12, 6:12],
-            note=note,
-            sandwich_X=sand[0:6, 0:6],
-            sandwich_Y=sand[6:12, 6:12],
+            sandwich_X=None if sand is None else sand[0:6, 0:6],
+            sandwich_Y=None if sand is None else sand[6:12, 6:12],
         )
 
     def to_dict(self) -> dict[str, Any]:
