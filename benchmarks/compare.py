@@ -68,14 +68,18 @@ def pair_data(regime: str, seed: int, n: int) -> tuple:
     return setup, d.X, d.Y, d.T_base_gripper, d.true_T_base_gripper, d.T_cam_target, noise
 
 
-def moved_camera(setup, X, Y, G_true, noise, gen):
-    """Camera poses (n, 4, 4) seen after the camera moved by 1 mm and 0.1 deg."""
-    axis = gen.standard_normal(3)
-    direction = gen.standard_normal(3)
-    delta = transform_from(
+def camera_move(gen: np.random.Generator) -> np.ndarray:
+    """The camera's move: 0.1 deg about a random axis, 1 mm in a random direction."""
+    axis, direction = gen.standard_normal(3), gen.standard_normal(3)
+    return transform_from(
         matrix_from_rotvec(np.radians(0.1) * axis / np.linalg.norm(axis)),
         1e-3 * direction / np.linalg.norm(direction),
     )
+
+
+def moved_camera(setup, X, Y, G_true, noise, gen):
+    """Camera poses (n, 4, 4) seen after the camera moved by 1 mm and 0.1 deg."""
+    delta = camera_move(gen)
     if setup == "eye-in-hand":
         C = transform_inverse(X @ delta) @ transform_inverse(G_true) @ Y
     else:
@@ -156,12 +160,7 @@ def oracle(regime: str, seed: int, n: int) -> tuple[float, ...]:
         C0 = transform_inverse(Y) @ G_true @ X
     kw = {"setup": setup, "noise": noise.model()}
     S = sum(cramer_rao_bound(G_true[h], C0[h], X, Y, **kw) for h in (slice(n), slice(n, None)))
-    gen = np.random.default_rng(10_000 + seed)  # the same move as trial()'s
-    axis, direction = gen.standard_normal(3), gen.standard_normal(3)
-    delta = transform_from(
-        matrix_from_rotvec(np.radians(0.1) * axis / np.linalg.norm(axis)),
-        1e-3 * direction / np.linalg.norm(direction),
-    )
+    delta = camera_move(np.random.default_rng(10_000 + seed))  # the same move as trial()'s
     X2, Y2 = (X @ delta, Y) if setup == "eye-in-hand" else (X, Y @ delta)
     d = tangent_difference(np.stack([X2, Y2]), np.stack([X, Y])).ravel()
     cam = slice(0, 6) if setup == "eye-in-hand" else slice(6, 12)
