@@ -53,9 +53,7 @@ def test_a_calibration_against_itself_has_not_moved(pair):
 
 def test_the_statistic_is_the_hand_computed_chi_square(pair):
     _, old, _ = pair
-    d = old.to_dict()
-    d.update(covariance_dict(old))
-    d["covariance"].update(perturbations=[], adjustment=None, dof=None)  # taken as known
+    d = _known(old)
     shift = np.array([0.4e-3, -0.2e-3, 0.3e-3])
     new = moved_dict(d, dt_m=shift)
     c = handeye.compare(d, new)
@@ -144,8 +142,8 @@ def test_a_knocked_camera_does_not_make_the_target_look_moved(pair):
     c = handeye.compare(d, _changed(d, np.r_[0, 0, 0, shift, 0, 0, np.zeros(6)]))
     assert c.moved and c.X.sigma > 4 and c.Y.sigma < 2
     assert any("Y tested on its own components" in n for n in c.notes)
-    C_Y = C[6:, 6:]
-    assert c.Y.statistic == pytest.approx(np.zeros(6) @ C_Y @ np.zeros(6), abs=1e-9)
+    # Y did not change: on its own block its statistic is 0 (through the correlations it is not)
+    assert c.Y.statistic == pytest.approx(0.0, abs=1e-9)
 
 
 def test_results_without_the_covariance_fall_back_to_the_per_axis_sigmas(pair):
