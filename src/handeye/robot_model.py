@@ -41,9 +41,7 @@ from handeye.estimation.engine import (
     Evaluation,
     SE3Block,
     State,
-    normal_equations,
     retract,
-    solve_reduced,
 )
 from handeye.estimation.kinematics import (
     Chain,
@@ -55,7 +53,7 @@ from handeye.estimation.kinematics import (
     prior_covariance,
     prior_dict,
 )
-from handeye.estimation.reprojection import CornerProblem, ReprojectionFit
+from handeye.estimation.reprojection import CornerProblem, ReprojectionFit, row_response
 from handeye.geometry import rotation_distance, rotvec_from_matrix, translation_distance
 from handeye.records import Refinement, RobotModel, Uncertainty
 from handeye.result import Calibration
@@ -349,8 +347,7 @@ def corner_sensitivity(
         if plus.prior is not None and minus.prior is not None:
             prior = (plus.prior - minus.prior) / (2 * CORNER_STEP)
         diff = Evaluation((plus.rows - minus.rows) / (2 * CORNER_STEP), prior)
-        rhs = normal_equations(lin, diff, sol.weights, 0.0).rhs
-        out[:, c] = solve_reduced(sol.reduced.S, rhs)[0]
+        out[:, c] = row_response(fit, lin, diff)
     return out[:12]
 
 

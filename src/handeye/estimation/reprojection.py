@@ -76,6 +76,7 @@ __all__ = [
     "leave_one_image_out",
     "pose_reprojection",
     "refine_reprojection",
+    "row_response",
     "scaled",
 ]
 
@@ -682,8 +683,14 @@ def intrinsics_sensitivity(fit: ReprojectionFit) -> Array:
     dr = freed.linearize(state, freed.evaluate(state)).Jg[:, :, 12 : 12 + p]
     lin = problem.linearize(sol.state, sol.evaluation)
     prior = np.zeros((len(problem.Gt), 6)) if problem.adjust_robot else None
-    out = np.zeros((len(sol.reduced.S), p))
-    for j in range(p):
-        rhs = normal_equations(lin, Evaluation(dr[:, :, j], prior), sol.weights, 0.0).rhs
-        out[:, j] = solve_reduced(sol.reduced.S, rhs)[0]
-    return out
+    return np.stack([row_response(fit, lin, Evaluation(dr[:, :, j], prior)) for j in range(p)], 1)
+
+
+def row_response(fit: ReprojectionFit, lin: Linearization, derivative: Evaluation) -> Array:
+    """(g,) how the fit's global parameters move with a change of its rows (and prior rows):
+    ``dx = -S^{-1} J^T W dr``, ``derivative`` holding ``dr`` (the fit's reduced normal
+    equations ``S`` and weights at its optimum, ``lin`` its linearisation there)."""
+    assert fit.solution is not None
+    sol = fit.solution
+    rhs = normal_equations(lin, derivative, sol.weights, 0.0).rhs
+    return np.asarray(solve_reduced(sol.reduced.S, rhs)[0], dtype=np.float64)
