@@ -107,7 +107,7 @@ def trial(task: tuple) -> dict:
         cam = full.camera
         t = full.total
         out[label] = (
-            full.moved,  # the decision: X or Y alone, Bonferroni
+            full.moved,  # the decision: X or Y alone, the smaller p's level
             t.p_value < LEVEL,  # the joint test of 12 components
             getattr(full, cam).p_value < LEVEL,
             diag.moved,
@@ -125,7 +125,7 @@ def table(results: dict, pairs: int) -> None:
           f"handeye.compare at the {LEVEL:.0%} level; {pairs} pairs of 20-pose calibrations "
           f"per row (binomial SE of a 5% rate: {se:.1%}).\n")  # fmt: skip
     print(
-        "| data | noise levels | false alarm: moved (X or Y alone, Bonferroni) | false alarm: "
+        "| data | noise levels | false alarm: moved (X or Y alone) | false alarm: "
         "X and Y jointly (12 dof) | false alarm: camera alone (6 dof) | false alarm: per-axis "
         "sigmas only | detected: moved | detected: X and Y jointly | detected: camera alone | "
         "detected: per-axis sigmas only | mean joint chi2 (12 expected) | false alarm: joint, "
@@ -147,9 +147,12 @@ def oracle(regime: str, seed: int, n: int) -> tuple[float, ...]:
     """The power of each test at the Cramér-Rao bound (both covariances known exactly) for this
     pair's move: the ceiling of any estimate of them. Neyman-Pearson knowing the move's direction,
     the joint chi-square (12 dof), the camera's block alone (6 dof), the camera's "only it
-    changed" (6 dof), and the decision (either, Bonferroni: by Monte Carlo)."""
+    changed" (6 dof), and the decision (either: the smaller p's level, and Bonferroni's doubling
+    before it; by Monte Carlo)."""
+    from scipy.optimize import brentq
     from scipy.stats import chi2, ncx2, norm
 
+    from handeye.compare import _whitening, either_level
     from handeye.estimation.likelihood import cramer_rao_bound
     from handeye.geometry import tangent_difference
 
@@ -167,18 +170,18 @@ def oracle(regime: str, seed: int, n: int) -> tuple[float, ...]:
     lam = float(d @ np.linalg.solve(S, d))  # "only the camera changed" reads all of it
     lam_block = float(d[cam] @ np.linalg.solve(S[cam, cam], d[cam]))
     # the decision itself, by Monte Carlo of the difference: either "only it changed" test
-    Si = np.linalg.inv(S)
+    B = [_whitening(S, np.arange(12) // 6 == k) for k in (0, 1)]
     draws = np.random.default_rng(seed).multivariate_normal(d, S, size=400)
-    p = []
-    for k in (slice(0, 6), slice(6, 12)):
-        g = draws @ Si[:, k]  # T = g^T (E^T S^-1 E)^-1 g, g = E^T S^-1 d
-        p.append(chi2.sf(np.einsum("ni,ij,nj->n", g, np.linalg.inv(Si[k, k]), g), 6))
+    p_min = np.minimum(*(chi2.sf(np.sum((draws @ b) ** 2, axis=1), 6) for b in B))
+    R = B[0].T @ S @ B[1]
+    threshold = brentq(lambda p: either_level(p, R) - LEVEL, LEVEL / 2, LEVEL)
     return (
         float(norm.sf(norm.isf(LEVEL) - np.sqrt(lam))),
         float(ncx2.sf(chi2.isf(LEVEL, 12), 12, lam)),
         float(ncx2.sf(chi2.isf(LEVEL, 6), 6, lam_block)),
         float(ncx2.sf(chi2.isf(LEVEL, 6), 6, lam)),
-        float(np.mean(2.0 * np.minimum(*p) < LEVEL)),
+        float(np.mean(p_min < threshold)),
+        float(np.mean(2.0 * p_min < LEVEL)),
     )
 
 
@@ -187,8 +190,9 @@ def oracle_table(pairs: int, n: int) -> None:
           f"{pairs} pairs:\n")  # fmt: skip
     print("| data | any test knowing the move's direction (Neyman-Pearson) | X and Y jointly "
           "(12 dof) | the camera's block alone (6 dof) | the camera alone, \"only it changed\" "
-          "(6 dof) | moved: X or Y alone, Bonferroni (400 draws per pair) |")  # fmt: skip
-    print("|---|---|---|---|---|---|")
+          "(6 dof) | moved: X or Y alone (400 draws per pair) | the same, Bonferroni's doubling "
+          "|")  # fmt: skip
+    print("|---|---|---|---|---|---|---|")
     for regime in REGIMES:
         if REGIMES[regime][0] == "sim":
             power = np.mean([oracle(regime, seed, n) for seed in range(pairs)], axis=0)

@@ -264,9 +264,9 @@ def test_report_shows_the_robot_model() -> None:
 
 
 def test_compare_takes_the_link_models_own_covariance() -> None:
-    """Two calibrations of one rig with the link model: compare uses their reported
-    covariances (block-diagonal: the pose likelihood's correlations do not apply) and finds no
-    move; a camera moved by 6 mm is found."""
+    """Two calibrations of one rig with the link model: compare uses the link model's own
+    covariance of (X, Y) (12 x 12, its correlations: not the pose likelihood's), whose blocks
+    are the reported ones, and finds no move; a camera moved by 6 mm is found."""
     d = rig("ur5e", 40, "eye-in-hand", 9, reading_deg=0.005)
     kw = {"joints": d["q"], "kinematics": d["chain"], "robot_model": "links"}
     a = handeye.calibrate(d["G"][:20], d["C"][:20], **{**kw, "joints": d["q"][:20]})
@@ -278,7 +278,13 @@ def test_compare_takes_the_link_models_own_covariance() -> None:
     assert np.isfinite(same.X.denominator_dof) and np.isfinite(same.total.denominator_dof)
     from handeye.compare import covariance_dict
 
-    assert covariance_dict(a)["covariance"]["correlations"] == "within X and within Y"
+    cov = covariance_dict(a)["covariance"]
+    assert cov["correlations"] == "full"
+    C = np.array(cov["matrix"], dtype=float)
+    np.testing.assert_array_equal(C[:6, :6], a.covariance_X)
+    np.testing.assert_array_equal(C[6:, 6:], a.covariance_Y)
+    assert np.abs(C[:6, 6:]).max() > 0.1 * np.sqrt(np.diag(C)[:6].max() * np.diag(C)[6:].max())
+    assert np.linalg.eigvalsh(C).min() > 0
     moved = transform_from(np.eye(3), np.array([0.006, 0.0, 0.0]))
     C = transform_inverse(moved) @ d["C"][20:]  # the camera 6 mm along x of the gripper
     c = handeye.calibrate(d["G"][20:], C, **{**kw, "joints": d["q"][20:]})

@@ -218,6 +218,11 @@ def _sigmas(cov_X: Array | None, cov_Y: Array | None) -> dict[str, Any]:
     return out
 
 
+def _block(covariance: Array | None, offset: int) -> Array | None:
+    """X's (``offset`` 0) or Y's (6) (6, 6) block of a (12, 12) covariance of (X, Y)."""
+    return None if covariance is None else covariance[offset : offset + 6, offset : offset + 6]
+
+
 def undetermined_covariance(covariance: Array, deficiency: int) -> Array:
     """The (12, 12) covariance of (X, Y) with NaN for the parts fixed by choice (not
     determined): the translations with one rotation axis missing, everything with two."""
@@ -238,15 +243,17 @@ class Uncertainty:
     ``"images"``), which holds whatever the noise, with the linearised one (the inverse
     information, right when the noise model is): ``statistic = tr(S C_jack) / p`` over the ``p``
     determined directions, 1 in expectation when the model holds; the model is ``adequate`` while
-    the statistic is within ``bound``. ``linearised_*`` and ``jackknife_*`` are both kept (6, 6).
+    the statistic is within ``bound``. ``linearised`` and ``jackknife`` are both kept: each the
+    (12, 12) covariance of (X, Y) in the order of ``handeye.compare.COVARIANCE_PARAMETERS``
+    (X's and Y's blocks and their correlations), NaN where the motions do not determine a part;
+    ``linearised_X`` and the like are their (6, 6) blocks.
 
-    ``link_X``, ``link_Y`` (6, 6 each; None without them): the share of the robot's link errors
-    that the fit held fixed (``G Sigma_E G^T``, :mod:`handeye.robot_model`), added to the
-    covariances of the ``kind`` in :attr:`reported`; their 1-sigma are in the JSON's
-    ``robot_model.link_share``.
+    ``link`` (12, 12; None without it): the share of the robot's link errors that the fit held
+    fixed (``G Sigma_E G^T``, :mod:`handeye.robot_model`), added to the covariance of the
+    ``kind`` in :attr:`joint`; its 1-sigma are in the JSON's ``robot_model.link_share``.
 
-    ``sandwich_X``, ``sandwich_Y`` (6, 6 each; None without): the leverage-corrected sandwich
-    over the views floored at the linearised covariance, the covariance of kind ``sandwich``
+    ``sandwich`` (12, 12; None without): the leverage-corrected sandwich over the views floored
+    at the linearised covariance, the covariance of kind ``sandwich``
     (:func:`~handeye.estimation.kinematics.pose_influence`: the link model's interval)."""
 
     kind: UncertaintyKind
@@ -254,43 +261,45 @@ class Uncertainty:
     n: int
     statistic: float
     bound: float
-    linearised_X: Array | None = None
-    linearised_Y: Array | None = None
-    jackknife_X: Array | None = None
-    jackknife_Y: Array | None = None
+    linearised: Array | None = None
+    jackknife: Array | None = None
     note: str | None = None
-    link_X: Array | None = None
-    link_Y: Array | None = None
-    sandwich_X: Array | None = None
-    sandwich_Y: Array | None = None
+    link: Array | None = None
+    sandwich: Array | None = None
 
     @property
     def adequate(self) -> bool:
         return bool(self.statistic <= self.bound)
 
     @property
-    def reported(self) -> tuple[Array | None, Array | None]:
-        """The covariances of X and Y of the ``kind`` reported (6, 6 each), with the link
-        errors' share when there is one."""
-        pair = {
-            "linearised": (self.linearised_X, self.linearised_Y),
-            "sandwich": (self.sandwich_X, self.sandwich_Y),
-        }.get(self.kind, (self.jackknife_X, self.jackknife_Y))
-        if self.link_X is None or self.link_Y is None:
-            return pair
-        X, Y = pair
-        return (
-            None if X is None else X + self.link_X,
-            None if Y is None else Y + self.link_Y,
+    def joint(self) -> Array | None:
+        """The (12, 12) covariance of (X, Y) of the ``kind`` reported, with the link errors'
+        share when there is one."""
+        C = {"linearised": self.linearised, "sandwich": self.sandwich}.get(
+            self.kind, self.jackknife
         )
+        return C if C is None or self.link is None else C + self.link
+
+    @property
+    def reported(self) -> tuple[Array | None, Array | None]:
+        """The covariances of X and Y of :attr:`joint` (6, 6 each)."""
+        return _block(self.joint, 0), _block(self.joint, 6)
+
+    linearised_X = property(lambda self: _block(self.linearised, 0))
+    linearised_Y = property(lambda self: _block(self.linearised, 6))
+    jackknife_X = property(lambda self: _block(self.jackknife, 0))
+    jackknife_Y = property(lambda self: _block(self.jackknife, 6))
+    sandwich_X = property(lambda self: _block(self.sandwich, 0))
+    sandwich_Y = property(lambda self: _block(self.sandwich, 6))
+    link_X = property(lambda self: _block(self.link, 0))
+    link_Y = property(lambda self: _block(self.link, 6))
 
     def with_link_errors(self, share: Array, note: str) -> Uncertainty:
         """This record with the link errors' share ``share`` (12, 12) of (X, Y) added to what
         it reports, and ``note`` (why) appended to its note."""
         return replace(
             self,
-            link_X=share[0:6, 0:6],
-            link_Y=share[6:12, 6:12],
+            link=share[:12, :12],
             note=f"{self.note}; {note}" if self.note else note,
         )
 
@@ -342,21 +351,18 @@ class Uncertainty:
             )
         else:
             kind, note = "linearised", None
-        lin, jack = (undetermined_covariance(C, deficiency) for C in (covariance, C_J))
-        sand = None if sandwich is None else undetermined_covariance(sandwich, deficiency)
+        lin, jack = (undetermined_covariance(C[:12, :12], deficiency) for C in (covariance, C_J))
+        sand = None if sandwich is None else undetermined_covariance(sandwich[:12, :12], deficiency)
         return cls(
             kind=kind,
             over="poses",
             n=n,
             statistic=statistic,
             bound=bound,
-            linearised_X=lin[0:6, 0:6],
-            linearised_Y=lin[6:12, 6:12],
-            jackknife_X=jack[0:6, 0:6],
-            jackknife_Y=jack[6:12, 6:12],
+            linearised=lin,
+            jackknife=jack,
             note=note,
-            sandwich_X=None if sand is None else sand[0:6, 0:6],
-            sandwich_Y=None if sand is None else sand[6:12, 6:12],
+            sandwich=sand,
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -372,7 +378,7 @@ class Uncertainty:
             "linearised": _sigmas(self.linearised_X, self.linearised_Y),
             "jackknife": _sigmas(self.jackknife_X, self.jackknife_Y),
         }
-        if self.sandwich_X is not None:
+        if self.sandwich is not None:
             out["sandwich"] = _sigmas(self.sandwich_X, self.sandwich_Y)
         if self.note:
             out["note"] = self.note

@@ -523,10 +523,8 @@ def image_uncertainty(
         n=k,
         statistic=statistic,
         bound=bound,
-        linearised_X=fit.covariance[0:6, 0:6],
-        linearised_Y=fit.covariance[6:12, 6:12],
-        jackknife_X=C_F[0:6, 0:6],
-        jackknife_Y=C_F[6:12, 6:12],
+        linearised=fit.covariance[:12, :12],
+        jackknife=C_F[:12, :12],
         note=note,
     )
     return record, fit.covariance if adequate else C_F
@@ -575,15 +573,12 @@ def with_intrinsics_share(uncertainty: Uncertainty, share: Array) -> Uncertainty
     )
     u = uncertainty
 
-    def plus(value: Array | None, b: slice) -> Array | None:
-        return None if value is None else value + share[b, b]
+    def plus(value: Array | None) -> Array | None:
+        return None if value is None else value + share[:12, :12]
 
-    X, Y = slice(0, 6), slice(6, 12)
     return replace(
         u,
-        linearised_X=plus(u.linearised_X, X),
-        linearised_Y=plus(u.linearised_Y, Y),
-        jackknife_X=plus(u.jackknife_X, X),
-        jackknife_Y=plus(u.jackknife_Y, Y),
+        linearised=plus(u.linearised),
+        jackknife=plus(u.jackknife),
         note=f"{u.note}; {note}" if u.note else note,
     )
