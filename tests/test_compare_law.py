@@ -203,3 +203,27 @@ def test_image_results_write_their_covariance_and_compare_uses_it(rendered_set, 
         assert c.total.p_value == c.p_value
     capsys.readouterr()
     assert main(["compare", str(out), str(out)]) == 0
+
+
+def test_the_noise_levels_weigh_the_linearised_part_not_a_share(calibrations):
+    """A result carrying a share of held link errors (the poses as reported chosen): the
+    perturbations and Kenward and Roger's adjustment are those of its linearised covariance
+    alone, the share added once (a share inflated by them made the test's covariance
+    indefinite)."""
+    from dataclasses import replace
+
+    from handeye.compare import _noise_terms, _side
+
+    est = calibrations[0]
+    assert est.uncertainty is not None and est.uncertainty.kind == "linearised"
+    lin = est.uncertainty.linearised
+    share = 30.0 * np.diag(np.diag(lin))  # large beside the linearised covariance
+    u = est.uncertainty.with_link_errors(share, "held link errors")
+    held = replace(est, uncertainty=u, covariance_X=u.reported[0], covariance_Y=u.reported[1])
+    E0, adj0 = _noise_terms(est, lin)
+    E, adj = _noise_terms(held, lin + share)
+    np.testing.assert_allclose(E, E0)
+    np.testing.assert_allclose(adj, adj0)
+    side = _side(held, "OLD")
+    np.testing.assert_allclose(side.covariance, lin + share + adj0)
+    assert np.linalg.eigvalsh(side.covariance).min() > 0

@@ -379,8 +379,10 @@ def noise_information(
 def _noise_terms(calibration: Any, C: Array) -> tuple[Array, Array]:
     """The perturbations ``E_j`` (m, 12, 12) of the reported covariance ``C`` owed to noise levels
     estimated from the poses, and Kenward and Roger's adjustment ``2 Lambda`` (12, 12) of ``C``
-    (module docstring); none ((0, 12, 12), zeros) when the levels were given, the result
-    reports a jackknife, or it is not a pose calibration with its poses."""
+    (module docstring), both of its linearised part (the inverse information, which the noise
+    levels weigh; not a share it carries, such as the link errors'); none ((0, 12, 12), zeros)
+    when the levels were given, the result reports a jackknife, or it is not a pose calibration
+    with its poses."""
     none = np.zeros((0, 12, 12)), np.zeros((12, 12))
     cal = calibration if isinstance(calibration, Calibration) else None
     if cal is None or cal.noise is None or cal.noise.source != "estimated" or _link_model(cal):
@@ -395,6 +397,8 @@ def _noise_terms(calibration: Any, C: Array) -> tuple[Array, Array]:
     w, V = np.linalg.eigh(ns.information)
     ok = w > 1e-12 * max(float(w[-1]), 1e-300)
     W_half = V[:, ok] / np.sqrt(w[ok])  # W = Cov(p_hat) = W_half W_half^T
+    if cal.uncertainty is not None and cal.uncertainty.linearised is not None:
+        C = cal.uncertainty.linearised
     C0 = np.where(np.isnan(C), 0.0, C)
     dC = np.einsum("ij,kjl,lm->kim", C0, ns.G, C0)  # dC/dp_k = C G_k C
     E = np.einsum("kim,kj->jim", dC, W_half)
