@@ -12,11 +12,15 @@ camera noise. Setups alternate (even seeds eye-in-hand, odd eye-to-hand).
 Regimes: ``handeye.sim.simulate`` with its typical noise (robot 0.02 deg / 0.2 mm, camera 0.1
 deg / 1 mm) and with a precise camera (0.05 deg / 0.5 mm); ``handeye.sim.simulate_arm`` (UR5e,
 Panda, iiwa 14 in turn: the arm's systematic errors, identical in both halves, as for one robot
-recalibrated; camera 0.05 deg / 0.5 mm). Each with the full covariance (Calibration objects, or
-result files with their ``covariance``) and with the per-axis sigmas alone (result files
-without it).
+recalibrated; camera 0.05 deg / 0.5 mm), and the same calibrated with the joint readings and
+the arm's chain (``robot_model="auto"``: the link model where held-out prediction chooses it,
+its own 12 x 12 covariance, the sandwich over the poses). Each with the full covariance
+(Calibration objects, or result files with their ``covariance``) and with the per-axis sigmas
+alone (result files without it).
 
-Run: ``PYTHONPATH=src python benchmarks/compare.py [--pairs N] [--processes P] [--smoke]``.
+Run: ``PYTHONPATH=src python benchmarks/compare.py [--pairs N] [--processes P] [--regimes K ...]
+[--smoke]`` (``--regimes``: the rows' indices, 0-3 the rows of :data:`REGIMES`, 4 the first
+with the noise levels given).
 """
 
 from __future__ import annotations
@@ -44,17 +48,20 @@ REGIMES = {
     "simulate, camera 0.1 deg / 1 mm": ("sim", Noise(0.02, 0.2, 0.1, 1.0)),
     "simulate, camera 0.05 deg / 0.5 mm": ("sim", Noise(0.02, 0.2, 0.05, 0.5)),
     "real arms, camera 0.05 deg / 0.5 mm": ("arm", Noise(0.0, 0.0, 0.05, 0.5)),
+    "real arms with joints, camera 0.05 deg / 0.5 mm": ("joints", Noise(0.0, 0.0, 0.05, 0.5)),
 }
 LEVEL = 0.05
 
 
 def pair_data(regime: str, seed: int, n: int) -> tuple:
-    """(setup, X, Y, reported G, true G, measured C, camera noise) of 2n poses."""
+    """(setup, X, Y, reported G, true G, measured C, camera noise, joint readings, chain) of 2n
+    poses (no joints or chain for ``simulate``)."""
     kind, noise = REGIMES[regime]
     setup = "eye-in-hand" if seed % 2 == 0 else "eye-to-hand"
     if kind == "sim":
         d = simulate(2 * n, setup=setup, noise=noise, rng=seed)
-        return setup, d.X, d.Y, d.T_base_gripper, d.true_T_base_gripper, d.T_cam_target, noise
+        G, G_true, C = d.T_base_gripper, d.true_T_base_gripper, d.T_cam_target
+        return setup, d.X, d.Y, G, G_true, C, noise, None, None
     arm = list(ARMS)[seed % len(ARMS)]
     d = simulate_arm(
         arm,
@@ -65,7 +72,10 @@ def pair_data(regime: str, seed: int, n: int) -> tuple:
         camera_translation_mm=noise.camera_translation_mm,
         rng=seed,
     )
-    return setup, d.X, d.Y, d.T_base_gripper, d.true_T_base_gripper, d.T_cam_target, noise
+    G, G_true, C = d.T_base_gripper, d.true_T_base_gripper, d.T_cam_target
+    if kind == "arm":
+        return setup, d.X, d.Y, G, G_true, C, noise, None, None
+    return setup, d.X, d.Y, G, G_true, C, noise, d.joint_readings, ARMS[arm].chain()
 
 
 def camera_move(gen: np.random.Generator) -> np.ndarray:
@@ -89,19 +99,62 @@ def moved_camera(setup, X, Y, G_true, noise, gen):
     )
 
 
+def bound(setup, X, Y, G_true, noise, n):
+    """The summed Cramér-Rao bounds (12, 12) of the two halves' estimates of (X, Y): the
+    covariance of their difference with the covariances known exactly (``simulate`` only: for an
+    arm, the systematic errors are not in it)."""
+    from handeye.estimation.likelihood import cramer_rao_bound
+
+    if setup == "eye-in-hand":
+        C0 = transform_inverse(X) @ transform_inverse(G_true) @ Y
+    else:
+        C0 = transform_inverse(Y) @ G_true @ X
+    kw = {"setup": setup, "noise": noise.model()}
+    return sum(cramer_rao_bound(G_true[h], C0[h], X, Y, **kw) for h in (slice(n), slice(n, None)))
+
+
+def decision(S: np.ndarray):
+    """The decision of ``handeye.compare`` with the covariance ``S`` of the difference known: a
+    function of differences (k, 12) giving the smaller "only it changed" p-value (chi-square, 6
+    dof), and the threshold it is compared with (the smaller p's level at LEVEL)."""
+    from scipy.optimize import brentq
+    from scipy.stats import chi2
+
+    from handeye.compare import _whitening, either_level
+
+    B = [_whitening(S, np.arange(12) // 6 == k) for k in (0, 1)]
+    R = B[0].T @ S @ B[1]
+    threshold = brentq(lambda p: either_level(p, R) - LEVEL, LEVEL / 2, LEVEL)
+
+    def p_min(d: np.ndarray) -> np.ndarray:
+        return np.minimum(*(chi2.sf(np.sum((d @ b) ** 2, axis=1), 6) for b in B))
+
+    return p_min, threshold
+
+
 def trial(task: tuple) -> dict:
     from scipy.stats import chi2
 
+    from handeye.geometry import tangent_difference
+
     regime, seed, n, given = task
-    setup, X, Y, G, G_true, C, noise = pair_data(regime, seed, n)
+    setup, X, Y, G, G_true, C, noise, q, chain = pair_data(regime, seed, n)
     model = noise.model() if given and REGIMES[regime][0] == "sim" else None
-    kw = {"setup": setup, "noise": model}
-    a = handeye.calibrate(G[:n], C[:n], **kw)
-    b = handeye.calibrate(G[n:], C[n:], **kw)
+    kw: dict = {"setup": setup, "noise": model}
+    first, second = dict(kw), dict(kw)
+    if q is not None:  # the robot's link model chosen from the joint readings
+        first.update(joints=q[:n], kinematics=chain)
+        second.update(joints=q[n:], kinematics=chain)
+    a = handeye.calibrate(G[:n], C[:n], **first)
+    b = handeye.calibrate(G[n:], C[n:], **second)
     gen = np.random.default_rng(10_000 + seed)
-    m = handeye.calibrate(G[n:], moved_camera(setup, X, Y, G_true[n:], noise, gen), **kw)
+    m = handeye.calibrate(G[n:], moved_camera(setup, X, Y, G_true[n:], noise, gen), **second)
     out = {}
+    sim = REGIMES[regime][0] == "sim"
+    exact = decision(bound(setup, X, Y, G_true, noise, n)) if sim else None
     for label, new in (("null", b), ("moved", m)):
+        d = tangent_difference(np.stack([new.X, new.Y]), np.stack([a.X, a.Y])).reshape(1, 12)
+        out[f"{label} exact"] = bool(exact[0](d)[0] < exact[1]) if exact else float("nan")
         full = handeye.compare(a, new, alpha=LEVEL)
         diag = handeye.compare(a.to_dict(), new.to_dict(), alpha=LEVEL)
         cam = full.camera
@@ -116,6 +169,7 @@ def trial(task: tuple) -> dict:
             t.denominator_dof,
         )
     out["jackknife"] = a.uncertainty is not None and a.uncertainty.kind == "jackknife"
+    out["links"] = a.robot_model is not None and a.robot_model.chosen == "links"
     return out
 
 
@@ -129,18 +183,22 @@ def table(results: dict, pairs: int) -> None:
         "X and Y jointly (12 dof) | false alarm: camera alone (6 dof) | false alarm: per-axis "
         "sigmas only | detected: moved | detected: X and Y jointly | detected: camera alone | "
         "detected: per-axis sigmas only | mean joint chi2 (12 expected) | false alarm: joint, "
-        "chi-square law alone | median denominator dof m |"
+        "chi-square law alone | median denominator dof m | link model chosen (OLD) | false "
+        "alarm: moved, covariances exact (the same estimates) | detected: the same |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for (regime, given), rows in results.items():
         null = np.array([r["null"][:4] for r in rows], dtype=float)
         moved = np.array([r["moved"][:4] for r in rows], dtype=float)
         chi2 = np.mean([r["null"][4] for r in rows])
         before = np.mean([r["null"][5] for r in rows])
         m = np.median([r["null"][6] for r in rows])
+        links = np.mean([r["links"] for r in rows])
+        exact = [np.mean([r[f"{k} exact"] for r in rows]) for k in ("null", "moved")]
         cells = [f"{v:.1%}" for v in (*null.mean(0), *moved.mean(0))]
         print(f"| {regime} | {'given' if given else 'estimated'} | " + " | ".join(cells)
-              + f" | {chi2:.2f} | {before:.1%} | {m:.0f} |")  # fmt: skip
+              + f" | {chi2:.2f} | {before:.1%} | {m:.0f} | {links:.0%} | "
+              + " | ".join("-" if np.isnan(v) else f"{v:.1%}" for v in exact) + " |")  # fmt: skip
 
 
 def oracle(regime: str, seed: int, n: int) -> tuple[float, ...]:
@@ -149,20 +207,12 @@ def oracle(regime: str, seed: int, n: int) -> tuple[float, ...]:
     the joint chi-square (12 dof), the camera's block alone (6 dof), the camera's "only it
     changed" (6 dof), and the decision (either: the smaller p's level, and Bonferroni's doubling
     before it; by Monte Carlo)."""
-    from scipy.optimize import brentq
     from scipy.stats import chi2, ncx2, norm
 
-    from handeye.compare import _whitening, either_level
-    from handeye.estimation.likelihood import cramer_rao_bound
     from handeye.geometry import tangent_difference
 
-    setup, X, Y, _, G_true, _, noise = pair_data(regime, seed, n)
-    if setup == "eye-in-hand":
-        C0 = transform_inverse(X) @ transform_inverse(G_true) @ Y
-    else:
-        C0 = transform_inverse(Y) @ G_true @ X
-    kw = {"setup": setup, "noise": noise.model()}
-    S = sum(cramer_rao_bound(G_true[h], C0[h], X, Y, **kw) for h in (slice(n), slice(n, None)))
+    setup, X, Y, _, G_true, _, noise, _, _ = pair_data(regime, seed, n)
+    S = bound(setup, X, Y, G_true, noise, n)
     delta = camera_move(np.random.default_rng(10_000 + seed))  # the same move as trial()'s
     X2, Y2 = (X @ delta, Y) if setup == "eye-in-hand" else (X, Y @ delta)
     d = tangent_difference(np.stack([X2, Y2]), np.stack([X, Y])).ravel()
@@ -170,11 +220,9 @@ def oracle(regime: str, seed: int, n: int) -> tuple[float, ...]:
     lam = float(d @ np.linalg.solve(S, d))  # "only the camera changed" reads all of it
     lam_block = float(d[cam] @ np.linalg.solve(S[cam, cam], d[cam]))
     # the decision itself, by Monte Carlo of the difference: either "only it changed" test
-    B = [_whitening(S, np.arange(12) // 6 == k) for k in (0, 1)]
     draws = np.random.default_rng(seed).multivariate_normal(d, S, size=400)
-    p_min = np.minimum(*(chi2.sf(np.sum((draws @ b) ** 2, axis=1), 6) for b in B))
-    R = B[0].T @ S @ B[1]
-    threshold = brentq(lambda p: either_level(p, R) - LEVEL, LEVEL / 2, LEVEL)
+    p_of, threshold = decision(S)
+    p_min = p_of(draws)
     return (
         float(norm.sf(norm.isf(LEVEL) - np.sqrt(lam))),
         float(ncx2.sf(chi2.isf(LEVEL, 12), 12, lam)),
@@ -206,6 +254,7 @@ def main() -> None:
     parser.add_argument("--processes", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--smoke", action="store_true", help="2 pairs per row, one process")
     parser.add_argument("--oracle", action="store_true", help="only the power at the bound")
+    parser.add_argument("--regimes", type=int, nargs="+", help="the rows to run (0-4)")
     args = parser.parse_args()
     pairs = 2 if args.smoke else args.pairs
     if args.oracle or args.smoke:
@@ -216,6 +265,8 @@ def main() -> None:
     start = time.perf_counter()
     results = {}
     rows = [(regime, False) for regime in REGIMES] + [(next(iter(REGIMES)), True)]
+    if args.regimes:
+        rows = [rows[k] for k in args.regimes]
     for regime, given in rows:
         tasks = [(regime, seed, args.poses, given) for seed in range(pairs)]
         results[(regime, given)] = run_trials(trial, tasks, processes, f"{regime} {given}")
