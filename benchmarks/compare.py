@@ -31,6 +31,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
+import contextlib  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -270,6 +271,8 @@ def main() -> None:
     for regime, given in rows:
         tasks = [(regime, seed, args.poses, given) for seed in range(pairs)]
         results[(regime, given)] = run_trials(trial, tasks, processes, f"{regime} {given}")
+        with contextlib.redirect_stdout(sys.stderr):  # the rows so far, kept if a later one fails
+            table(results, pairs)
     table(results, pairs)
     print(f"\n{time.perf_counter() - start:.0f} s on {processes} processes")
 
