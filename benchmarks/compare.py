@@ -117,20 +117,17 @@ def bound(setup, X, Y, G_true, noise, n):
 def decision(S: np.ndarray):
     """The decision of ``handeye.compare`` with the covariance ``S`` of the difference known: a
     function of differences (k, 12) giving the smaller "only it changed" p-value (chi-square, 6
-    dof), and the threshold it is compared with (the smaller p's level at LEVEL)."""
-    from scipy.optimize import brentq
+    dof), and the threshold it is compared with (Bonferroni's, LEVEL / 2)."""
     from scipy.stats import chi2
 
-    from handeye.compare import _whitening, either_level
+    from handeye.compare import _whitening
 
     B = [_whitening(S, np.arange(12) // 6 == k) for k in (0, 1)]
-    R = B[0].T @ S @ B[1]
-    threshold = brentq(lambda p: either_level(p, R) - LEVEL, LEVEL / 2, LEVEL)
 
     def p_min(d: np.ndarray) -> np.ndarray:
         return np.minimum(*(chi2.sf(np.sum((d @ b) ** 2, axis=1), 6) for b in B))
 
-    return p_min, threshold
+    return p_min, LEVEL / 2
 
 
 def trial(task: tuple) -> dict:
@@ -161,7 +158,7 @@ def trial(task: tuple) -> dict:
         cam = full.camera
         t = full.total
         out[label] = (
-            full.moved,  # the decision: X or Y alone, the smaller p's level
+            full.moved,  # the decision: X or Y alone, Bonferroni
             t.p_value < LEVEL,  # the joint test of 12 components
             getattr(full, cam).p_value < LEVEL,
             diag.moved,
@@ -180,7 +177,7 @@ def table(results: dict, pairs: int) -> None:
           f"handeye.compare at the {LEVEL:.0%} level; {pairs} pairs of 20-pose calibrations "
           f"per row (binomial SE of a 5% rate: {se:.1%}).\n")  # fmt: skip
     print(
-        "| data | noise levels | false alarm: moved (X or Y alone) | false alarm: "
+        "| data | noise levels | false alarm: moved (X or Y alone, Bonferroni) | false alarm: "
         "X and Y jointly (12 dof) | false alarm: camera alone (6 dof) | false alarm: per-axis "
         "sigmas only | detected: moved | detected: X and Y jointly | detected: camera alone | "
         "detected: per-axis sigmas only | mean joint chi2 (12 expected) | false alarm: joint, "
@@ -206,8 +203,7 @@ def oracle(regime: str, seed: int, n: int) -> tuple[float, ...]:
     """The power of each test at the Cramér-Rao bound (both covariances known exactly) for this
     pair's move: the ceiling of any estimate of them. Neyman-Pearson knowing the move's direction,
     the joint chi-square (12 dof), the camera's block alone (6 dof), the camera's "only it
-    changed" (6 dof), and the decision (either: the smaller p's level, and Bonferroni's doubling
-    before it; by Monte Carlo)."""
+    changed" (6 dof), and the decision (either, Bonferroni: by Monte Carlo)."""
     from scipy.stats import chi2, ncx2, norm
 
     from handeye.geometry import tangent_difference
@@ -230,7 +226,6 @@ def oracle(regime: str, seed: int, n: int) -> tuple[float, ...]:
         float(ncx2.sf(chi2.isf(LEVEL, 6), 6, lam_block)),
         float(ncx2.sf(chi2.isf(LEVEL, 6), 6, lam)),
         float(np.mean(p_min < threshold)),
-        float(np.mean(2.0 * p_min < LEVEL)),
     )
 
 
@@ -239,9 +234,8 @@ def oracle_table(pairs: int, n: int) -> None:
           f"{pairs} pairs:\n")  # fmt: skip
     print("| data | any test knowing the move's direction (Neyman-Pearson) | X and Y jointly "
           "(12 dof) | the camera's block alone (6 dof) | the camera alone, \"only it changed\" "
-          "(6 dof) | moved: X or Y alone (400 draws per pair) | the same, Bonferroni's doubling "
-          "|")  # fmt: skip
-    print("|---|---|---|---|---|---|---|")
+          "(6 dof) | moved: X or Y alone, Bonferroni (400 draws per pair) |")  # fmt: skip
+    print("|---|---|---|---|---|---|")
     for regime in REGIMES:
         if REGIMES[regime][0] == "sim":
             power = np.mean([oracle(regime, seed, n) for seed in range(pairs)], axis=0)

@@ -12,7 +12,7 @@ from scipy import stats
 
 import handeye
 from handeye.cli import main
-from handeye.compare import covariance_12, covariance_dict, either_level
+from handeye.compare import covariance_12, covariance_dict
 from handeye.geometry import matrix_from_rotvec, transform_from
 from handeye.sim import simulate
 from handeye.sim.trajectories import add_noise
@@ -113,8 +113,8 @@ def _changed(d: dict, delta: np.ndarray) -> dict:
 
 def test_the_tests_of_one_transform_follow_their_laws_and_the_decision_its_level(pair):
     """Differences drawn from the summed covariance: each "only it changed" statistic is
-    chi-square with 6 dof, and the decision (the smaller p's level for two tests, between it and
-    Bonferroni's doubling) says "moved" in alpha of the draws."""
+    chi-square with 6 dof, and the decision (the smaller p doubled) says "moved" in at most
+    alpha of the draws (Bonferroni)."""
     _, old, _ = pair
     d = _known(old)
     C = 2.0 * np.asarray(d["covariance"]["matrix"], dtype=float)
@@ -126,9 +126,10 @@ def test_the_tests_of_one_transform_follow_their_laws_and_the_decision_its_level
         T = [getattr(c, which).statistic for c in comparisons]
         assert stats.kstest(T, stats.chi2(6).cdf).pvalue > 1e-3, which
     p = np.array([c.p_value for c in comparisons])
-    p_min = np.array([min(c.X.p_value, c.Y.p_value) for c in comparisons])
-    assert np.all(p >= p_min) and np.all(p <= np.minimum(1.0, 2.0 * p_min))
-    assert abs(np.mean(p < 0.05) - 0.05) <= 3 * np.sqrt(0.05 * 0.95 / len(p))
+    np.testing.assert_allclose(
+        p, [min(1.0, 2.0 * min(c.X.p_value, c.Y.p_value)) for c in comparisons]
+    )
+    assert np.mean(p < 0.05) <= 0.05 + 3 * np.sqrt(0.05 * 0.95 / len(p))
 
 
 def test_the_covariance_is_the_results_own_with_the_reported_blocks():
@@ -142,31 +143,6 @@ def test_the_covariance_is_the_results_own_with_the_reported_blocks():
     np.testing.assert_array_equal(C[:6, :6], cal.covariance_X)
     np.testing.assert_array_equal(C[6:, 6:], cal.covariance_Y)
     assert np.abs(C[:6, 6:]).max() > 0
-
-
-def test_the_smaller_p_values_level_against_brute_force():
-    """either_level: P(min(P_X, P_Y) <= p) for two correlated chi-square statistics, against
-    the frequency in direct draws; the limits R = 0 (1 - (1 - p)^2) and R = I (p)."""
-    rng = np.random.default_rng(3)
-    A = rng.standard_normal((12, 12))
-    C_inv = np.linalg.inv(A @ A.T)
-
-    def whitening(k):  # B = C^-1 E (E^T C^-1 E)^-1/2: T = |B^T z|^2, "only this block"
-        w, V = np.linalg.eigh(C_inv[k, k])
-        return C_inv[:, k] @ (V / np.sqrt(w)) @ V.T
-
-    Bx, By = whitening(slice(0, 6)), whitening(slice(6, 12))
-    R = Bx.T @ (A @ A.T) @ By
-    z = rng.standard_normal((200_000, 12)) @ A.T
-    p_min = np.minimum(
-        stats.chi2.sf(np.sum((z @ Bx) ** 2, 1), 6), stats.chi2.sf(np.sum((z @ By) ** 2, 1), 6)
-    )
-    for p in (0.05, 0.01):
-        level, seen = either_level(p, R), np.mean(p_min <= p)
-        assert p < level < 2 * p
-        assert abs(level - seen) < 4 * np.sqrt(seen / len(z)) + 0.01 * level, (p, level, seen)
-    assert either_level(0.05, np.zeros((6, 6))) == pytest.approx(1 - 0.95**2, rel=0.01)
-    assert either_level(0.05, np.eye(6)) == pytest.approx(0.05)
 
 
 def test_a_knocked_camera_does_not_make_the_target_look_moved(pair):

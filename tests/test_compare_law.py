@@ -97,7 +97,7 @@ def test_perturbed_covariances_hold_the_level_by_monte_carlo():
     assert np.mean(p_chi2 < 0.05) > 0.06  # what the correction is for (6.9% here)
 
 
-def test_a_jackknife_over_fewer_views_than_components_falls_back_to_the_decision(calibrations):
+def test_a_jackknife_over_fewer_views_than_components_falls_back_to_bonferroni(calibrations):
     est, _, new = calibrations
     a, b = est.to_dict(), new.to_dict()
     a.update(covariance_dict(est))
@@ -107,8 +107,8 @@ def test_a_jackknife_over_fewer_views_than_components_falls_back_to_the_decision
     moved = copy.deepcopy(b)
     moved["X"]["matrix"][0][3] += 0.02
     c = handeye.compare(a, moved)
-    assert np.isnan(c.total.denominator_dof) and any("the decision's" in n for n in c.notes)
-    assert c.total.p_value == c.p_value
+    assert np.isnan(c.total.denominator_dof) and any("Bonferroni" in n for n in c.notes)
+    assert c.total.p_value == pytest.approx(min(1.0, 2 * min(c.X.p_value, c.Y.p_value)))
     assert c.moved and np.isfinite(c.X.denominator_dof)
     json.dumps(c.to_dict(), allow_nan=False)  # no NaN in the JSON
     for r in (a, moved):
@@ -199,8 +199,8 @@ def test_image_results_write_their_covariance_and_compare_uses_it(rendered_set, 
     c = handeye.compare(result, moved)
     assert c.moved and not any("approximate" in n for n in c.notes)
     if cov["kind"] == "jackknife":  # 8 images: 7 dof for 12 components
-        assert cov["dof"] == 7 and any("the decision's" in n for n in c.notes)
-        assert c.total.p_value == c.p_value
+        assert cov["dof"] == 7 and any("Bonferroni" in n for n in c.notes)
+        assert c.total.p_value == pytest.approx(min(1.0, 2 * min(c.X.p_value, c.Y.p_value)))
     capsys.readouterr()
     assert main(["compare", str(out), str(out)]) == 0
 

@@ -18,18 +18,11 @@ selecting its 6 components, ``T_X = g^T (E^T C^+ E)^+ g``, ``g = E^T C^+ d`` (ch
 degrees of freedom), which reads the other transform's difference through the correlations of
 X and Y: more powerful than the marginal ``d_X^T C_XX^-1 d_X`` for a camera that moved alone.
 Each is reported as the normal deviate ``z`` of the same two-sided p-value ("the camera moved
-by 1.2 mm, 4.1 sigma"). The rig "moved" when the smaller of the two p-values is too small for
-two tests: its level under no change,
-
-.. math::
-    p = P(\min(P_X, P_Y) \le p_{min}) = p_{min}\,\big(2 - P(T_X \ge q_X \mid T_Y \ge q_Y)\big),
-
-``q`` the statistics' quantiles at ``p_min``, is below ``alpha`` (default 5%). The two
-statistics are correlated (``B_X^T C B_Y``, below: their canonical correlations reach 0.9 on
-hand-eye data), so ``p`` lies between ``p_min`` and Bonferroni's ``2 p_min``; the conditional
-probability is that of the Gaussian limit, by 4000 fixed draws of ``z_Y`` beyond its quantile and
-``z_X`` given it (:func:`either_level`). For one transform moved it detects more than the joint
-test of the 12 components, whose p-value is reported beside it (docs/benchmarks.md, "Compare").
+by 1.2 mm, 4.1 sigma"). The rig "moved" when Bonferroni's ``p = min(1, 2 min(p_X, p_Y)) <
+alpha`` (default 5%): for one transform moved it detects more than the joint test of the 12
+components, whose p-value is reported beside it (docs/benchmarks.md, "Compare"; the exact level
+of the smaller p-value for the two correlated tests, which lies between it and Bonferroni's,
+was measured there and raised the false alarms beyond their band for a point of detection).
 When one moved, the other is then tested with the first one's change left free, on its own 6
 components, ``d_Y^T C_YY^-1 d_Y`` (a step down: a knocked camera does not make the target look
 moved).
@@ -76,8 +69,8 @@ adjusted covariance corrects both to second order, ``C_A = C + 2 Lambda``, ``Lam
 
 Beyond the expansion (``b >= k``, or its variance's denominators not positive: a jackknife over
 fewer views than the components, as with 8 images for 12), there is no law for the joint
-statistic: its p-value is then the decision's (of X's and Y's), and said so in ``notes``; when
-X or Y alone is beyond it too, compare raises InputError.
+statistic: its p-value is then Bonferroni's of X's and Y's, the decision's, and said so in
+``notes``; when X or Y alone is beyond it too, compare raises InputError.
 
 The covariances. From a :class:`~handeye.result.Calibration` of ``auto`` (from poses, with
 the robot's link model, or from images): its own 12 x 12 covariance of (X, Y) of the kind it
@@ -113,7 +106,6 @@ __all__ = [
     "compare",
     "covariance_12",
     "covariance_dict",
-    "either_level",
 ]
 
 Array = NDArray[np.float64]
@@ -184,8 +176,8 @@ class Change:
 class Comparison:
     """The result of :func:`compare`: the joint test over X and Y (``total``), each transform's
     own (``X``, ``Y``: "only it changed"), the level ``alpha``, whether the rig ``moved`` (the
-    decision's ``p_value < alpha``: the level of the smaller of X's and Y's, module docstring),
-    which transform holds the camera, and ``notes`` (approximations made)."""
+    decision's ``p_value < alpha``: Bonferroni's of X's and Y's, module docstring), which
+    transform holds the camera, and ``notes`` (approximations made)."""
 
     setup: str
     total: Change
@@ -194,7 +186,7 @@ class Comparison:
     alpha: float
     camera: str
     notes: tuple[str, ...] = field(default_factory=tuple)
-    p_value: float = float("nan")  # the decision's: the smaller p's level, module docstring
+    p_value: float = float("nan")  # the decision's: min(1, 2 min(p_X, p_Y)), module docstring
 
     @property
     def moved(self) -> bool:
@@ -213,7 +205,7 @@ class Comparison:
         t = self.total
         law = f", F law with {t.denominator_dof:.0f}" if np.isfinite(t.denominator_dof) else ""
         joint = f"jointly chi2 = {t.statistic:.1f}, {t.dof} dof{law}, p = {t.p_value:.2g}"
-        figures = f"p = {self.p_value:.2g}, the smaller p's level for two tests; {joint}"
+        figures = f"p = {self.p_value:.2g}, the smaller p doubled; {joint}"
         verdict = (
             f"MOVED: the difference exceeds the uncertainties ({figures}; {self.alpha:g} asked)"
             if self.moved
@@ -597,51 +589,6 @@ def _sigma(p: float) -> float:
     return float(stats.norm.isf(p / 2.0)) if p > 0 else float("inf")
 
 
-def either_level(p_min: float, R: Array, draws: int = 4000) -> float:
-    r"""The level under no change of the smaller of two p-values, ``P(min(P_X, P_Y) <= p_min)``,
-    for statistics ``T_X = |z_X|^2`` and ``T_Y = |z_Y|^2`` of standard normal ``z_X`` (k_X),
-    ``z_Y`` (k_Y) with cross-covariance ``R = Cov(z_X, z_Y)`` (module docstring):
-
-    .. math::
-        p = 2 p_{min} - P(T_X \ge q_X,\, T_Y \ge q_Y)
-          = p_{min} \big(2 - P(T_X \ge q_X \mid T_Y \ge q_Y)\big),
-
-    ``q = chi2.isf(p_min, k)``. The conditional probability by ``draws`` fixed draws: ``z_Y`` of
-    radius beyond ``q_Y`` (``|z_Y|^2 = chi2.isf(u p_min, k_Y)``, ``u`` uniform) in a uniform
-    direction, ``z_X = R z_Y + (I - R R^T)^{1/2} e``; so its relative precision is the same
-    at any ``p_min``. Between ``p_min`` (the two the same) and Bonferroni's ``2 p_min``
-    (independent at small ``p_min``)."""
-    from scipy import stats
-
-    kx, ky = R.shape
-    if p_min <= 0.0 or kx == 0 or ky == 0:
-        return float(max(p_min, 0.0))
-    gen = np.random.default_rng(0)
-    radius = np.sqrt(stats.chi2.isf(gen.random(draws) * p_min, ky))
-    v = gen.standard_normal((draws, ky))
-    z_y = radius[:, None] * v / np.linalg.norm(v, axis=1, keepdims=True)
-    rest = _sqrt_psd(np.eye(kx) - R @ R.T)
-    z_x = z_y @ R.T + gen.standard_normal((draws, kx)) @ rest
-    both = float(np.mean(np.sum(z_x**2, axis=1) >= stats.chi2.isf(p_min, kx)))
-    return float(min(1.0, p_min * (2.0 - both)))
-
-
-def _either(sides: tuple[_Side, _Side], X: Change, Y: Change) -> float:
-    """The decision's p-value: :func:`either_level` of ``min(p_X, p_Y)`` with ``R = B_X^T C
-    B_Y`` the correlation of the two "only it changed" statistics (:func:`_whitening`)."""
-    C = sides[0].covariance + sides[1].covariance
-    ok = ~np.isnan(np.diag(C))
-    B = []
-    for index in (slice(0, 6), slice(6, 12)):
-        tested = np.zeros(12, dtype=bool)
-        tested[index] = True
-        B.append(_whitening(C[np.ix_(ok, ok)], tested[ok]) if (ok & tested).any() else None)
-    p_min = min(X.p_value, Y.p_value)
-    if B[0] is None or B[1] is None:
-        return p_min
-    return either_level(p_min, B[0].T @ C[np.ix_(ok, ok)] @ B[1])
-
-
 def _whitening(C: Array, tested: NDArray[np.bool_]) -> Array:
     """``B`` (k, r) with ``B^T C B = I_r`` and ``T = |B^T d|^2`` the likelihood-ratio statistic
     of "only the ``tested`` components changed" (module docstring): ``B = C^+ E (E^T C^+
@@ -775,12 +722,12 @@ def compare(
             "the covariances are too uncertain for a test (a jackknife over too few views): "
             "calibrate on more poses or images"
         )
-    p = _either((a, b), X, Y)
+    p = min(1.0, 2.0 * min(X.p_value, Y.p_value))
     if np.isnan(total.p_value):
         total = replace(total, p_value=p, sigma=_sigma(p))
         notes.append(
             "the covariances are too uncertain (a jackknife over few views) for the joint law "
-            "of 12 components: the joint p-value is the decision's, of X's and Y's"
+            "of 12 components: the joint p-value is Bonferroni's of X's and Y's"
         )
     if p < alpha and X.p_value <= Y.p_value:  # X moved: Y tested with X's change free
         Y = _change("Y", d, (a, b), slice(6, 12), others_free=True)

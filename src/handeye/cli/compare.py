@@ -15,7 +15,7 @@ examples:
 
 The test: the change of X and Y (12 tangent components) against the sum of both calibrations'
 covariances; X and Y each tested for "only it changed" (chi-square, 6 dof), moved when the
-level of the smaller p-value for two tests is below alpha (the joint 12-dof test beside). The full
+smaller p-value doubled is below alpha (the joint 12-dof test reported beside). The full
 covariance is in results written by
 handeye calibrate (key "covariance"); results without it are compared on their per-axis 1-sigma
 alone (no correlations: approximate, said so).
