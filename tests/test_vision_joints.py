@@ -223,3 +223,41 @@ def test_the_link_errors_share_is_in_the_interval(rendered, results) -> None:
         Xp, Xm = moved
         numeric = np.r_[rotvec_from_matrix(Xp[:3, :3] @ Xm[:3, :3].T), Xp[:3, 3] - Xm[:3, 3]]
         np.testing.assert_allclose(numeric / (2 * h), G[:6, c], atol=2e-3 * np.abs(G).max())
+
+
+def test_the_link_errors_covariance_is_their_estimates_scatter(rendered) -> None:
+    """The link errors' covariance that the share carries (``link_estimate_covariance``) is
+    their estimate's scatter over the poses floored at the linearised covariance: never below
+    the linearised one, and, unlike it, not shrunk by camera levels set too small (the
+    whitened rows grow with them, the scatter they show does not), so an interval that holds
+    the link errors at their estimate is not narrower than what the data show."""
+    from dataclasses import replace
+
+    import handeye
+    from handeye.estimation.kinematics import (
+        choose_robot_model,
+        link_covariance,
+        pose_sensitivity,
+    )
+    from handeye.robot_model import link_estimate_covariance
+
+    rs, _ = rendered
+    d, chain = rs.data, ARMS["ur5e"].chain()
+    start = handeye.calibrate(d.T_base_gripper, d.T_cam_target)
+    assert start.noise is not None
+    m = start.noise.model
+    levels = (m.camera_rotation, m.camera_translation)
+    args = (chain, d.joint_readings, d.T_cam_target, "eye-in-hand")
+    fit = choose_robot_model(*args, start.X, start.Y, levels).fits["links"]
+    small = replace(fit, levels=(fit.levels[0] / 2, fit.levels[1] / 2))
+    G = pose_sensitivity(*args, fit.X, fit.Y, fit.levels, fit.errors)[:6]
+
+    def share(C: np.ndarray) -> float:  # what the link errors add to the variance of X
+        return float(np.trace(G @ C @ G.T))
+
+    floored, linear = link_estimate_covariance(*args, fit), link_covariance(*args, fit)
+    gap = floored - linear
+    assert np.min(np.linalg.eigvalsh((gap + gap.T) / 2)) > -1e-9 * np.max(np.abs(linear))
+    ratio_floored = share(link_estimate_covariance(*args, small)) / share(floored)
+    ratio_linear = share(link_covariance(*args, small)) / share(linear)
+    assert ratio_linear < 0.6 < 0.7 < ratio_floored, (ratio_linear, ratio_floored)

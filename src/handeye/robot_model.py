@@ -41,19 +41,23 @@ from handeye.estimation.engine import (
     Evaluation,
     SE3Block,
     State,
+    covariance_of,
+    normal_equations,
     retract,
 )
 from handeye.estimation.kinematics import (
     Chain,
     LinkFit,
+    LinkProblem,
     RobotModelChoice,
     choose_robot_model,
-    link_covariance,
+    pose_influence,
     pose_sensitivity,
     prior_covariance,
     prior_dict,
 )
 from handeye.estimation.reprojection import CornerProblem, ReprojectionFit, row_response
+from handeye.estimation.uncertainty import floored_jackknife
 from handeye.geometry import rotation_distance, rotvec_from_matrix, translation_distance
 from handeye.records import Refinement, RobotModel, Uncertainty
 from handeye.result import Calibration
@@ -66,6 +70,7 @@ __all__ = [
     "check_kinematics",
     "check_robot_model",
     "corner_sensitivity",
+    "link_estimate_covariance",
     "link_share",
     "with_corner_link_share",
     "with_robot_model",
@@ -175,6 +180,37 @@ SHARE_NOTE = (
 )
 
 
+def link_estimate_covariance(
+    chain: Chain, joints: Array, T_cam_target: Array, setup: str, fit: LinkFit
+) -> Array:
+    r"""The covariance (6 (dof - 1), 6 (dof - 1)) of the link errors' estimate of a link fit
+    with a prior, X and Y marginalised: the block of the link errors in the poses' scatter
+    floored at the linearised covariance, the kind of interval the link model reports for X
+    and Y (:data:`FLOORED`, :meth:`~handeye.records.Uncertainty.over_poses`).
+
+    With ``theta = (X, Y, E)``, ``S`` the fit's reduced normal equations (the prior's rows in
+    it, the gauge held) and ``C_L = S^{-1}``, each pose's leverage-corrected influence
+    ``u_v = S^{-1} J_v^T (I - H_v)^{-1/2} r_v`` (:func:`~handeye.estimation.kinematics.
+    pose_influence`) gives the sandwich ``C_S = sum_v u_v u_v^T``, and ``C = L max(I, L^{-1}
+    C_S L^{-T}) L^T`` (``C_L = L L^T``); the link errors' block of ``C``. The linearised block
+    alone (the posterior's) holds only what the whitened camera model and the prior predict:
+    where the camera poses scatter more than their levels say (PnP poses of rendered images
+    are not white in rotation and translation apart), the link errors' estimate does too, and
+    so does every fit that holds the link errors at it."""
+    if fit.prior is None or fit.errors is None:
+        raise ValueError("a fit with the links held nominal has no link errors' covariance")
+    problem = LinkProblem(chain, joints, T_cam_target, setup, fit.levels, fit.prior)
+    state = State((fit.X, fit.Y, *np.array(fit.errors, dtype=np.float64)))
+    ev = problem.evaluate(state)
+    lin = problem.linearize(state, ev)
+    S = normal_equations(lin, ev, np.ones(len(ev.rows)), 0.0).S
+    fixed = problem.gauge()
+    n = len(joints)
+    u = pose_influence(lin.Jg[:n], ev.rows[:n], S, fixed)
+    C = floored_jackknife(covariance_of(S, fixed), u.T @ u)
+    return np.asarray(C[12:, 12:], dtype=np.float64)
+
+
 def link_share(
     chain: Chain,
     joints: Array,
@@ -191,15 +227,15 @@ def link_share(
     ``Sigma_E`` add ``G Sigma_E G^T``. For the poses as reported (``E_0 = I``), ``Sigma_E`` is
     the link model's prior at its estimated (empirical-Bayes) sizes, off the directions X and Y
     absorb (:func:`~handeye.estimation.kinematics.prior_covariance`); for the link model, the
-    covariance of its estimate (:func:`~handeye.estimation.kinematics.link_covariance`), and the
-    share is what marginalising them already added to its covariance (exactly, to first
-    order)."""
+    covariance of its estimate, the poses' scatter floored at the linearised one
+    (:func:`link_estimate_covariance`, the kind the link model reports for X and Y): the share
+    is then what marginalising them adds to its covariance of that kind, to first order."""
     fit, links = choice.fits[chosen], choice.fits["links"]
     if chosen == "poses":
         assert links.prior is not None
         sigma, source = prior_covariance(chain, links.prior), "the link model's prior"
     else:
-        sigma = link_covariance(chain, joints, T_cam_target, setup, fit)
+        sigma = link_estimate_covariance(chain, joints, T_cam_target, setup, fit)
         source = "the link model's estimate"
     G = pose_sensitivity(chain, joints, T_cam_target, setup, fit.X, fit.Y, fit.levels, fit.errors)
     return G @ sigma @ G.T, sigma, source
