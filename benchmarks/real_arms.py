@@ -371,6 +371,7 @@ def render_set(task: tuple[str, str, int, str, int, dict[str, dict[str, Any]]]) 
         estimates[f"OpenCV {name}"] = X
     cover: dict[str, dict[str, Any]] = {}
     cover_eff: dict[str, dict[str, Any]] = {}
+    diagnosis: dict[str, dict[str, Any]] = {}
     chain = ARMS[arm].chain()
     for name, options in variants.items():
         robot = {"joints": d.joint_readings, "kinematics": chain}
@@ -386,6 +387,7 @@ def render_set(task: tuple[str, str, int, str, int, dict[str, dict[str, Any]]]) 
         estimates[name] = ours.X
         cover[name] = uncertainty(ours, rs.X)
         cover_eff[name] = uncertainty(ours, rs.effective_X)
+        diagnosis[name] = diagnosed(ours, rs.effective_X)
         if robot:  # the same result, its interval without the link errors' share
             bare = without_link_share(ours)
             estimates[name + SHARE_LEFT_OUT] = ours.X
@@ -395,7 +397,90 @@ def render_set(task: tuple[str, str, int, str, int, dict[str, dict[str, Any]]]) 
         estimates[name + INTRINSICS_LEFT_OUT] = ours.X
         cover[name + INTRINSICS_LEFT_OUT] = uncertainty(bare, rs.X)
         cover_eff[name + INTRINSICS_LEFT_OUT] = uncertainty(bare, rs.effective_X)
-    return {**scored(estimates, rs.X, rs.effective_X, cover, cover_eff), "found": len(found)}
+    scores = scored(estimates, rs.X, rs.effective_X, cover, cover_eff)
+    return {**scores, "found": len(found), "diagnosis": diagnosis}
+
+
+def diagnosed(result: Any, X_eff: np.ndarray) -> dict[str, Any]:
+    """What ``--diagnose`` needs of one image result: the error of X against ``X_eff`` in the
+    tangent of its covariance, the covariance, the link errors' share in it (None without),
+    the kind of interval and the corner model chosen."""
+    record = result.robot_model
+    link = None
+    if record is not None and record.link_share_included and record.link_share is not None:
+        link = record.link_share[:6, :6]
+    choice = result.model_choice
+    return {
+        "e": tangent_error(result.X, X_eff),
+        "cov": result.covariance_X,
+        "link": link,
+        "kind": result.calibration.uncertainty.kind if result.calibration.uncertainty else None,
+        "corner": choice.chosen if choice is not None else "-",
+    }
+
+
+def diagnosis_table(cells: list[tuple[tuple[str, str, int], list[dict[str, Any]]]]) -> None:
+    """``--diagnose``: per configuration and image variant, where the error of X against
+    ``X_eff`` falls outside its interval. With ``z = C^{-1/2} e`` (``C`` the reported
+    covariance), ``E[z_i^2] = 1`` in every direction when the interval is right: the mean
+    ``e_i^2 / C_ii`` per axis, the rotation's and the translation's marginal chi-square (3
+    each), ``|z|^2`` per dimension in the directions where the link errors' share is over 30%
+    of the variance (``C^{-1/2} L C^{-1/2}``'s eigenvalues) and in the others, and the mean
+    whitened error ``sqrt(n) mean(e_i / sigma_i)`` (a bias shows as |t| well above 2); the
+    ellipsoid's coverage per kind of interval."""
+    print(
+        "| arm | setup | variant | sets | 6-dof 95% (%) | mean e^2/sigma^2, rotation x y z | "
+        "translation x y z | rotation chi2 (3) | translation chi2 (3) | per dof, link-dominated "
+        "(n dims) | per dof, others | bias t, rotation | translation | 6-dof 95% by kind (%) |"
+    )
+    print("|---|---|---|---:|---:|---|---|---:|---:|---|---:|---|---|---|")
+    for (arm, setup, _), results in cells:
+        names = list(dict.fromkeys(k for r in results for k in r.get("diagnosis", {})))
+        for name in names:
+            rows = [r["diagnosis"][name] for r in results if name in r.get("diagnosis", {})]
+            rows = [d for d in rows if d["cov"] is not None and np.all(np.isfinite(d["cov"]))]
+            if rows:
+                print(_diagnosis_row(arm, setup, name, rows))
+
+
+def _mean(values: list[float]) -> str:
+    finite = [v for v in values if np.isfinite(v)]
+    return f"{np.mean(finite):.2f}" if finite else "-"
+
+
+def _diagnosis_row(arm: str, setup: str, name: str, rows: list[dict[str, Any]]) -> str:
+    z2, rot, trans, inside, link_dof, other_dof, t, dims = [], [], [], [], [], [], [], []
+    by_kind: dict[str, list[bool]] = {}
+    for d in rows:
+        e, C = d["e"], d["cov"]
+        w, V = np.linalg.eigh((C + C.T) / 2)
+        W = (V / np.sqrt(np.clip(w, 1e-300, None))) @ V.T
+        z = W @ e
+        L = d["link"] if d["link"] is not None else np.zeros((6, 6))
+        lw, LV = np.linalg.eigh(W @ L @ W.T)
+        top = LV[:, lw > 0.3]
+        on = float(np.sum((top.T @ z) ** 2))
+        link_dof.append(on / top.shape[1] if top.shape[1] else np.nan)
+        other_dof.append((float(z @ z) - on) / (6 - top.shape[1]) if top.shape[1] < 6 else np.nan)
+        dims.append(top.shape[1])
+        z2.append(e**2 / np.diag(C))
+        t.append(e / np.sqrt(np.diag(C)))
+        rot.append(e[:3] @ np.linalg.solve(C[:3, :3], e[:3]))
+        trans.append(e[3:] @ np.linalg.solve(C[3:, 3:], e[3:]))
+        ok = bool(e @ np.linalg.pinv(C) @ e <= CHI2_6_95)
+        inside.append(ok)
+        by_kind.setdefault(str(d["kind"]), []).append(ok)
+    m = np.mean(z2, axis=0)
+    bias = np.mean(t, axis=0) * np.sqrt(len(t))
+    kinds = ", ".join(f"{k} {100 * np.mean(v):.0f} ({len(v)})" for k, v in sorted(by_kind.items()))
+    return (
+        f"| {arm} | {setup} | {name} | {len(rows)} | {100 * np.mean(inside):.1f} | "
+        + " ".join(f"{v:.2f}" for v in m[:3]) + " | " + " ".join(f"{v:.2f}" for v in m[3:])
+        + f" | {np.mean(rot):.2f} | {np.mean(trans):.2f} | {_mean(link_dof)} "
+        f"({np.mean(dims):.1f}) | {_mean(other_dof)} | "
+        + " ".join(f"{v:+.1f}" for v in bias[:3]) + " | " + " ".join(f"{v:+.1f}" for v in bias[3:])
+        + f" | {kinds} |"
+    )  # fmt: skip
 
 
 # --------------------------------------------------------------------------------------------
@@ -583,6 +668,11 @@ def main() -> int:
     parser.add_argument("--processes", type=int, default=1)
     parser.add_argument("--images", action="store_true", help="rendered image sets (slow)")
     parser.add_argument("--smoke", action="store_true", help="a tiny run for the test suite")
+    parser.add_argument(
+        "--diagnose",
+        action="store_true",
+        help="with --images: where the error of X falls outside its interval (diagnosis_table)",
+    )
     args = parser.parse_args()
     variants = dict(IMAGE_VARIANTS if args.images else VARIANTS)
     for text in args.variant:
@@ -616,6 +706,10 @@ def main() -> int:
         print(f"\n### Level `{level}`: {LEVELS[level].describe()}\n")
         for truth in args.truth:
             print_tables(cells, ours, truth, args.sets)
+        if args.images and args.diagnose:
+            print("#### Where the error of X against X_eff leaves its interval\n")
+            diagnosis_table(cells)
+            print()
     print(
         f"\n({time.perf_counter() - started:.0f} s; levels: "
         + json.dumps({k: asdict(LEVELS[k]) for k in args.levels})
