@@ -189,8 +189,11 @@ def test_the_link_errors_share_is_in_the_interval(rendered, results) -> None:
     assert record is not None and record.errors is not None and fit is not None and u is not None
     assert record.link_share is not None and record.link_share_included
     assert record.errors_covariance is not None
-    base = u.linearised_X if u.kind == "linearised" else u.jackknife_X
-    np.testing.assert_allclose(cal.covariance_X, base + record.link_share[:6, :6])
+    # with the joints, the images' floored jackknife whatever the adequacy test says
+    assert u.kind == "jackknife" and "floored at the linearised covariance" in (u.note or "")
+    floor = u.jackknife_X - u.linearised_X
+    assert np.linalg.eigvalsh(0.5 * (floor + floor.T)).min() > -1e-12 * np.abs(floor).max()
+    np.testing.assert_allclose(cal.covariance_X, u.jackknife_X + record.link_share[:6, :6])
     # the share is a real part of the interval here: the camera is nearly exact
     assert np.trace(record.link_share[3:6, 3:6]) > 0.2 * np.trace(cal.covariance_X[3:6, 3:6])
     assert "link errors" in (u.note or "")

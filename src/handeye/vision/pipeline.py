@@ -92,6 +92,7 @@ from handeye.poses import Poses, check_setup
 from handeye.records import ScaleEstimate, Uncertainty
 from handeye.result import Calibration, Frames
 from handeye.robot_model import (
+    FLOORED,
     check_kinematics,
     check_robot_model,
     with_corner_link_share,
@@ -575,15 +576,35 @@ def _link_share(
         or solved.covariance_Y is None
     ):
         return start, solved
-    record, uncertainty, share = with_corner_link_share(
-        record, solved.fit, solved.uncertainty, chain, joints
-    )
+    spread, before = _floored(solved.uncertainty), solved.uncertainty.joint
+    record, uncertainty, share = with_corner_link_share(record, solved.fit, spread, chain, joints)
+    assert before is not None and spread.joint is not None
+    extra = spread.joint - before + share  # the floored jackknife's excess, and the share
     solved = solved._replace(
-        covariance_X=solved.covariance_X + share[0:6, 0:6],
-        covariance_Y=solved.covariance_Y + share[6:12, 6:12],
+        covariance_X=solved.covariance_X + extra[0:6, 0:6],
+        covariance_Y=solved.covariance_Y + extra[6:12, 6:12],
         uncertainty=uncertainty,
     )
     return replace(start, robot_model=record), solved
+
+
+def _floored(uncertainty: Uncertainty) -> Uncertainty:
+    """With the joint readings (the link model chosen or weighed), the interval over the images
+    is the jackknife floored at the linearised covariance whatever the adequacy test says, as
+    the link model's own over the poses (:data:`handeye.robot_model.FLOORED`): its prior
+    describes the arm's errors only roughly, and the images' scatter shows what it misses (the
+    corner model's test, at 12 images, does not see a scatter 1.5 times the predicted one)."""
+    if uncertainty.kind != "linearised":
+        return uncertainty
+    note = (
+        "the reported 1-sigma is the jackknife over the images floored at the linearised "
+        f"covariance: {FLOORED}"
+    )
+    return replace(
+        uncertainty,
+        kind="jackknife",
+        note=f"{uncertainty.note}; {note}" if uncertainty.note else note,
+    )
 
 
 def _calibration(
