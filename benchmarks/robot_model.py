@@ -22,7 +22,7 @@ sets whose effective truth is inside the reported 95% ellipsoid of X (target 90-
 chosen, and the time of a calibration with the joints.
 
 Run: ``python benchmarks/robot_model.py [--sets 200] [--poses 10 20 40] [--arms ...]
-[--setups ...] [--levels realistic] [--processes 2] [--smoke]``.
+[--setups ...] [--levels realistic] [--processes 2] [--exact 0|1|2] [--smoke]``.
 """
 
 from __future__ import annotations
@@ -42,6 +42,7 @@ from typing import Any  # noqa: E402
 import numpy as np  # noqa: E402
 
 import handeye  # noqa: E402
+from handeye.estimation import kinematics  # noqa: E402
 from handeye.sim.arms import ARMS  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -96,9 +97,51 @@ def choice_figures(cal: Any) -> tuple[float, float]:
     return float(links["difference"]), float(links["standard_error"])
 
 
-def run_set(task: tuple[str, str, int, str, int]) -> dict[str, Any]:
+#: The metrics of the held-out errors compared: the poses fit's camera residual levels (what
+#: the choice uses since "Ten poses, the metric") and ``auto``'s camera levels (before).
+METRICS = ("poses fit's levels", "auto's camera levels")
+
+
+def held_out_figures(cal: Any, d: Any, chain: Any, exact: int) -> dict[str, Any]:
+    """The choice of the joints run made again from ``auto``'s result ``cal`` (its inliers, X,
+    Y and camera levels: what ``with_robot_model`` does), and the held-out difference of the
+    link model against the poses and its standard error per source (``one-step``: the
+    engine's; with ``exact`` >= 1 ``exact refit``, each model refitted without each pose, its
+    levels and prior held; with ``exact`` >= 2 ``exact refit, hyperparameters``, the camera
+    levels and the prior's sizes re-estimated in each refit) and metric (:data:`METRICS`); the
+    per-pose relative discrepancies of the exact refits against the one-step figures."""
+    inl, m = cal.inliers, cal.noise.model
+    levels = (m.camera_rotation, m.camera_translation)
+    q, C = d.joint_readings[inl], cal.T_cam_target[inl]
+    choice = kinematics.choose_robot_model(chain, q, C, cal.setup, cal.X, cal.Y, levels)
+    assert choice.metric is not None
+    rows = {"one-step": {k: f.held_out_rows for k, f in choice.fits.items()}}
+    for name, hyper in (("exact refit", False), ("exact refit, hyperparameters", True))[:exact]:
+        rows[name] = {
+            k: kinematics.refit_held_out(
+                chain, q, C, cal.setup, f, choice.metric, hyperparameters=hyper
+            )
+            for k, f in choice.fits.items()
+        }
+    scale = {METRICS[0]: np.ones(6), METRICS[1]: np.repeat(np.divide(choice.metric, levels), 3)}
+    out: dict[str, Any] = {"rules": {}, "discrepancy": {}}
+    for source, by_model in rows.items():
+        for metric, w in scale.items():
+            e = {k: np.sum((r * w) ** 2, axis=1) for k, r in by_model.items()}
+            diff = e["links"] - e["poses"]
+            se = float(np.sqrt(len(diff) * np.var(diff, ddof=1)))
+            out["rules"][source, metric] = (float(np.sum(diff)), se)
+        if source != "one-step":
+            out["discrepancy"][source] = {
+                k: np.abs(np.sum(r**2, axis=1) / np.sum(rows["one-step"][k] ** 2, axis=1) - 1)
+                for k, r in by_model.items()
+            }
+    return out
+
+
+def run_set(task: tuple[str, str, int, str, int, int]) -> dict[str, Any]:
     """One set: the errors of every method against both truths, ours' coverage and choice."""
-    arm, setup, n, level_name, seed = task
+    arm, setup, n, level_name, seed, exact = task
     d = simulate_set(arm, setup, n, level_name, seed, 7)  # other sets than real_arms.py's
     truths = {"physical": d.X, "effective": d.effective_X}
     chain = ARMS[arm].chain()
@@ -115,6 +158,8 @@ def run_set(task: tuple[str, str, int, str, int]) -> dict[str, Any]:
         except handeye.HandEyeError:
             estimates[name] = np.full((4, 4), np.nan)
             continue
+        if name == "auto":
+            out["held_out"] = held_out_figures(cal, d, chain, exact)
         if name == "joints":
             out["seconds"] = time.perf_counter() - start
             out["chosen"] = cal.robot_model.chosen if cal.robot_model else None
@@ -125,7 +170,7 @@ def run_set(task: tuple[str, str, int, str, int]) -> dict[str, Any]:
         if name == "links" and cal.uncertainty is not None:  # the floored jackknife: before
             jack = cal.uncertainty.jackknife_X
             out["links_jackknife"] = float(e @ np.linalg.pinv(jack) @ e) <= CHI2_6_95
-            out["held_out"] = choice_figures(cal)
+            out["record"] = choice_figures(cal)
         if name == "links" and "joints" in estimates and np.all(np.isfinite(estimates["joints"])):
             out["variants"] = interval_variants(joints_cal, cal, d.effective_X)
     for name, X in opencv_all(d.T_base_gripper, d.T_cam_target, setup).items():
@@ -213,32 +258,74 @@ def intervals(cells: list[tuple[tuple[str, str, int], list[dict[str, Any]]]]) ->
 
 
 def rules(cells: list[tuple[tuple[str, str, int], list[dict[str, Any]]]]) -> None:
-    """What two choice rules give, from the same held-out figures: the one-standard-error rule
-    (the link model when it predicts the held-out poses better by more than the standard error
-    of the difference: what ``robot_model="auto"`` does) and the plain held-out rule (the link
-    model when it predicts them better at all): the share of sets where each takes the link
-    model, and the median X translation error against ``X_eff`` of the X each gives (``links``'
-    X or ``auto``'s, which is the X of the poses as reported)."""
+    """What the choice rules give, from the held-out figures of each source and metric
+    (:func:`held_out_figures`): the one-standard-error rule (the link model when it predicts
+    the held-out poses better by more than the standard error of the difference: what
+    ``robot_model="auto"`` does, with the one-step figures in the poses fit's levels) and the
+    plain held-out rule (the link model when it predicts them better at all): the share of sets
+    where each takes the link model, and the median X translation error against ``X_eff`` of
+    the X each gives (``links``' X or ``auto``'s, which is the X of the poses as reported)."""
     print("\n### The choice rules: link model taken (%) and X translation against X_eff (mm)\n")
     print(
-        "| arm | setup | poses | one-SE rule: links | one-SE rule: X mm | plain held-out: links | "
-        "plain held-out: X mm | links always: X mm | poses always: X mm |"
+        "| arm | setup | poses | held-out figures | metric | one-SE rule: links | "
+        "one-SE rule: X mm | plain held-out: links | plain held-out: X mm | links always: X mm | "
+        "poses always: X mm |"
     )
-    print("|---|---|---:|---:|---:|---:|---:|---:|---:|")
+    print("|---|---|---:|---|---|---:|---:|---:|---:|---:|---:|")
+    agree = []
     for (arm, setup, n), results in cells:
-        rows = [r for r in results if "held_out" in r]
+        rows = [r for r in results if "held_out" in r and "links" in r["errors"]["effective"]]
         if not rows:
             continue
-        diff = np.array([r["held_out"] for r in rows])
         err = {k: np.array([r["errors"]["effective"][k][1] for r in rows]) for k in OURS}
-        cells_out = []
-        for take in (diff[:, 0] < -diff[:, 1], diff[:, 0] < 0):
-            picked = np.where(take, err["links"], err["auto"])
-            cells_out.append(f"{100 * np.mean(take):.0f} | {np.nanmedian(picked):.3f}")
-        print(
-            f"| {arm} | {setup} | {n} | {' | '.join(cells_out)} | "
-            f"{np.nanmedian(err['links']):.3f} | {np.nanmedian(err['auto']):.3f} |"
-        )
+        for key in rows[0]["held_out"]["rules"]:
+            diff = np.array([r["held_out"]["rules"][key] for r in rows])
+            cells_out = []
+            for take in (diff[:, 0] < -diff[:, 1], diff[:, 0] < 0):
+                picked = np.where(take, err["links"], err["auto"])
+                cells_out.append(f"{100 * np.mean(take):.0f} | {np.nanmedian(picked):.3f}")
+            print(
+                f"| {arm} | {setup} | {n} | {key[0]} | {key[1]} | {' | '.join(cells_out)} | "
+                f"{np.nanmedian(err['links']):.3f} | {np.nanmedian(err['auto']):.3f} |"
+            )
+        diff = np.array([r["held_out"]["rules"]["one-step", METRICS[0]] for r in rows])
+        same = (diff[:, 0] < -diff[:, 1]) == np.array([r["chosen"] == "links" for r in rows])
+        agree.append(f"{arm} {setup} {n}: {int(np.sum(same))} of {len(rows)}")
+    print(
+        f"\nThe joints run's choice is the one-step one-SE rule in the poses fit's levels in: "
+        f"{'; '.join(agree)}."
+    )
+    discrepancies(cells)
+
+
+def discrepancies(cells: list[tuple[tuple[str, str, int], list[dict[str, Any]]]]) -> None:
+    """The exact refits' held-out squared errors against the one-step ones: the relative
+    difference per pose, ``|e_exact / e_one-step - 1|``, median and 90th percentile over the
+    poses of all sets, per model (with ``--exact``)."""
+    sources = [s for s in cells[0][1][0].get("held_out", {}).get("discrepancy", {})]
+    if not sources:
+        return
+    print(
+        "\n### Exact refit against the one-step held-out errors: |relative difference| per pose\n"
+    )
+    print(
+        "| arm | setup | poses | exact refit | poses: median | poses: 90% | links: median | "
+        "links: 90% |"
+    )
+    print("|---|---|---:|---|---:|---:|---:|---:|")
+    for (arm, setup, n), results in cells:
+        for source in sources:
+            cols = []
+            for model in ("poses", "links"):
+                rel = np.concatenate(
+                    [
+                        r["held_out"]["discrepancy"][source][model]
+                        for r in results
+                        if "held_out" in r
+                    ]
+                )
+                cols.append(f"{np.median(rel):.2e} | {np.percentile(rel, 90):.2e}")
+            print(f"| {arm} | {setup} | {n} | {source} | {' | '.join(cols)} |")
 
 
 def main() -> int:
@@ -250,11 +337,22 @@ def main() -> int:
     p.add_argument("--levels", default="realistic", choices=list(LEVELS))
     p.add_argument("--processes", type=int, default=2)
     p.add_argument("--smoke", action="store_true", help="one set of one arm, both setups")
+    p.add_argument(
+        "--exact",
+        type=int,
+        default=0,
+        choices=(0, 1, 2),
+        help="the exact refit held-out figures beside the one-step ones: 1 with the levels and "
+        "prior held, 2 also with them re-estimated in each refit (slow: about 1 s a set at 10 "
+        "poses, 4 s at 20)",
+    )
     args = p.parse_args()
     if args.smoke:
         args.sets, args.poses, args.arms, args.setups = 1, [10], args.arms[:1], SETUPS
     configs = [(a, s, n) for a in args.arms for s in args.setups for n in args.poses]
-    tasks = [(a, s, n, args.levels, seed) for a, s, n in configs for seed in range(args.sets)]
+    tasks = [
+        (a, s, n, args.levels, seed, args.exact) for a, s, n in configs for seed in range(args.sets)
+    ]
     start = time.perf_counter()
     if args.processes > 1:
         with ProcessPoolExecutor(args.processes) as pool:

@@ -31,7 +31,7 @@ and the poses as reported by held-out prediction.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import cast
 
 import numpy as np
@@ -81,6 +81,7 @@ __all__ = [
     "pose_influence",
     "prior_dict",
     "prior_from_dict",
+    "refit_held_out",
 ]
 
 Array = NDArray[np.float64]
@@ -281,7 +282,8 @@ class LinkFit:
     ``(X, Y)`` (12, 12) with the link errors marginalised, the one-step leave-one-pose-out
     steps of ``(X, Y)`` (n, 12), the held-out squared errors ``held_out`` (n,) in the common
     metric of the choice, and each pose's leverage-corrected ``influence`` on ``(X, Y)`` (n, 12;
-    :func:`pose_influence`)."""
+    :func:`pose_influence`); ``held_out_rows`` (n, 6) the held-out residuals themselves
+    (rotation, translation; whitened by the metric)."""
 
     X: Array
     Y: Array
@@ -296,6 +298,7 @@ class LinkFit:
     converged: bool
     cost: float
     influence: Array | None = None
+    held_out_rows: Array | None = None
 
 
 def _basis(axis: Array) -> Array:
@@ -339,9 +342,12 @@ class LinkProblem:
         setup: str,
         levels: tuple[float, float],
         prior: Prior | None,
+        *,
+        estimate_levels: bool = True,
     ) -> None:
         self.chain, self.q, self.Ct, self.setup = chain, joints, T_cam_target, setup
         self.levels = np.array(levels, dtype=np.float64)
+        self.estimate_levels = estimate_levels
         self.prior = prior
         self.k = 0 if prior is None else chain.dof - 1
         self.bases = np.array([_basis(a) for a in chain.axes[1:]])
@@ -415,7 +421,10 @@ class LinkProblem:
         self, evaluation: Evaluation, linearization: Linearization, weights: Array
     ) -> float:
         """The camera's rotation and translation levels from the camera rows, each sum of
-        squares over its degrees of freedom (rows less their leverages)."""
+        squares over its degrees of freedom (rows less their leverages); held (0) without
+        ``estimate_levels``."""
+        if not self.estimate_levels:
+            return 0.0
         n = len(self.q)
         reduced = normal_equations(linearization, evaluation, weights, 0.0)
         h, _ = hat_diagonal(linearization, weights, reduced)
@@ -455,6 +464,29 @@ def estimate_prior(problem: LinkProblem, solution: Solution) -> Prior:
     )
 
 
+def _settle(
+    problem: LinkProblem,
+    state: State,
+    fixed: Array | None,
+    estimate: bool,
+    max_iterations: int,
+) -> Solution:
+    """The fit of ``problem`` from ``state`` and, with ``estimate``, the prior's sizes by
+    :func:`estimate_prior` and the fit in turn until they move by less than
+    :data:`PRIOR_TOLERANCE` (at most :data:`PRIOR_ROUNDS` rounds); ``problem.prior`` ends at the
+    last sizes."""
+    sol = least_squares(problem, state, fixed=fixed, max_iterations=max_iterations)
+    for _ in range(PRIOR_ROUNDS if estimate else 0):
+        new = estimate_prior(problem, sol)
+        assert problem.prior is not None
+        moved = float(np.max(np.abs(np.log(np.divide(new, problem.prior)))))
+        problem.prior = new
+        sol = least_squares(problem, sol.state, fixed=fixed, max_iterations=max_iterations)
+        if moved < PRIOR_TOLERANCE:
+            break
+    return sol
+
+
 def fit_links(
     chain: Chain,
     joints: Array,
@@ -480,15 +512,7 @@ def fit_links(
     problem = LinkProblem(chain, joints, T_cam_target, setup, levels, size)
     state = State((X0, Y0, *(np.eye(4) for _ in range(problem.k))))
     fixed = problem.gauge() if problem.k else None
-    sol = least_squares(problem, state, fixed=fixed, max_iterations=max_iterations)
-    for _ in range(PRIOR_ROUNDS if prior == "estimated" else 0):
-        new = estimate_prior(problem, sol)
-        assert problem.prior is not None
-        moved = float(np.max(np.abs(np.log(np.divide(new, problem.prior)))))
-        problem.prior = new
-        sol = least_squares(problem, sol.state, fixed=fixed, max_iterations=max_iterations)
-        if moved < PRIOR_TOLERANCE:
-            break
+    sol = _settle(problem, state, fixed, prior == "estimated", max_iterations)
     n = len(joints)
     groups = np.r_[np.arange(n), np.full(problem.k, n)].astype(np.int64)
     steps = leave_one_out(problem, sol, fixed=fixed, groups=groups)[:n]
@@ -512,7 +536,46 @@ def fit_links(
         converged=sol.report.converged,
         cost=sol.report.cost,
         influence=influence[:, :12],
+        held_out_rows=held,
     )
+
+
+def refit_held_out(
+    chain: Chain,
+    joints: Array,
+    T_cam_target: Array,
+    setup: str,
+    fit: LinkFit,
+    metric: tuple[float, float],
+    *,
+    hyperparameters: bool = True,
+    max_iterations: int = 50,
+) -> Array:
+    r"""The EXACT leave-one-pose-out held-out residuals (n, 6) of a :func:`fit_links` fit: for
+    each pose ``v``, the fit again without it (from ``fit``'s X, Y, link errors, levels and
+    prior), and pose ``v``'s camera residual at the refit's flange pose ``T(q_v; E_{-v})``,
+    whitened by ``metric`` (rotation, translation; their squared norms are the refit's
+    ``fit.held_out``). With ``hyperparameters`` the refit
+    re-estimates what :func:`fit_links` estimates from the data (the camera levels and, with a
+    prior, the prior's sizes by :func:`estimate_prior`) without pose ``v``; without, they are
+    held at ``fit``'s, and the refit's held-out error is what the one-step ``fit.held_out``
+    approximates (``e_v = |(I - H_v)^{-1} r_v|^2`` on a linear problem, exactly)."""
+    n = len(joints)
+    out = np.empty((n, 6))
+    start = State((fit.X, fit.Y, *(() if fit.errors is None else tuple(fit.errors))))
+    estimate = hyperparameters and fit.prior is not None
+    for v in range(n):  # one refit per pose: the exact leave-one-out has no batched form
+        keep = np.arange(n) != v
+        problem = LinkProblem(
+            chain, joints[keep], T_cam_target[keep], setup, fit.levels, fit.prior,
+            estimate_levels=hyperparameters,
+        )  # fmt: skip
+        fixed = problem.gauge() if problem.k else None
+        state = _settle(problem, start, fixed, estimate, max_iterations).state
+        one = slice(v, v + 1)
+        at = LinkProblem(chain, joints[one], T_cam_target[one], setup, metric, fit.prior)
+        out[v] = at.evaluate(state).rows[0]
+    return out
 
 
 def pose_influence(J: Array, rows: Array, S: Array, fixed: Array | None = None) -> Array:
@@ -572,17 +635,36 @@ def link_information(
 class RobotModelChoice:
     """What :func:`choose_robot_model` did: every candidate's fit by name (``"poses"``: the
     links held nominal; ``"links"``: the inner link errors estimated), the chosen name and
-    why."""
+    why, and the ``metric`` (rotation rad, translation m) that whitens the held-out errors."""
 
     fits: dict[str, LinkFit]
     chosen: str
     reason: str
+    metric: tuple[float, float] | None = None
 
-    def difference(self, name: str, reference: str = "poses") -> tuple[float, float]:
+    def held_out(self, name: str, metric: tuple[float, float] | None = None) -> Array:
+        """The held-out squared errors (n,) of candidate ``name``, whitened by ``metric``
+        (None: the choice's own)."""
+        fit = self.fits[name]
+        if metric is None or self.metric is None or fit.held_out_rows is None:
+            return fit.held_out
+        rows = fit.held_out_rows * np.repeat(np.divide(self.metric, metric), 3)
+        return np.asarray(np.sum(rows * rows, axis=1), dtype=np.float64)
+
+    def difference(
+        self, name: str, reference: str = "poses", metric: tuple[float, float] | None = None
+    ) -> tuple[float, float]:
         """``sum_v (e_v(name) - e_v(reference))`` over the poses and its standard error
-        ``sqrt(n var_v)`` (squared whitened residuals)."""
-        d = self.fits[name].held_out - self.fits[reference].held_out
+        ``sqrt(n var_v)`` (squared whitened residuals; in ``metric``, None: the choice's)."""
+        d = self.held_out(name, metric) - self.held_out(reference, metric)
         return float(np.sum(d)), float(np.sqrt(len(d) * np.var(d, ddof=1)))
+
+
+def _in_metric(fit: LinkFit, old: tuple[float, float], new: tuple[float, float]) -> LinkFit:
+    """``fit`` with its held-out errors whitened by ``new`` in place of ``old``."""
+    assert fit.held_out_rows is not None
+    rows = fit.held_out_rows * np.repeat(np.divide(old, new), 3)
+    return replace(fit, held_out_rows=rows, held_out=np.sum(rows * rows, axis=1))
 
 
 def choose_robot_model(
@@ -594,18 +676,28 @@ def choose_robot_model(
     Y0: Array,
     levels: tuple[float, float],
 ) -> RobotModelChoice:
-    """The robot's error model chosen by held-out prediction of the camera poses: the links held
+    r"""The robot's error model chosen by held-out prediction of the camera poses: the links held
     nominal (``"poses"``) or their errors estimated under a prior of estimated size
     (``"links"``); the link model, which has more freedom, is chosen only when it predicts the
     left-out poses better by more than the standard error of the difference (the
     one-standard-error rule: held-out prediction never favours freedom for its own sake, as the
-    in-sample fit does). ``levels`` (the camera's, rad and m) start the fits and are the common
-    metric of the held-out errors."""
+    in-sample fit does). ``levels`` (the camera's, rad and m) start the fits.
+
+    The held-out errors of both are whitened by one metric, the camera rows' residual levels of
+    the poses-as-reported fit (rotation, translation: each sum of squares over its degrees of
+    freedom, :meth:`LinkProblem.update_noise`). A held-out residual carries the camera's noise
+    AND the robot's (its readings and links, through the chain): the reference fit's levels
+    are the scale of that whole residual, per part, so that each part of a held-out error
+    counts by its own expected size. ``auto``'s camera levels are only the camera's part of a
+    split of that noise between the robot and the camera, which a few poses may not separate
+    (one part near zero): whitened by them, that part alone decided the choice."""
     poses = fit_links(chain, joints, T_cam_target, setup, X0, Y0, levels, None, levels)
+    metric = poses.levels
+    poses = _in_metric(poses, levels, metric)
     links = fit_links(
-        chain, joints, T_cam_target, setup, poses.X, poses.Y, poses.levels, "estimated", levels
+        chain, joints, T_cam_target, setup, poses.X, poses.Y, poses.levels, "estimated", metric
     )
-    choice = RobotModelChoice({"poses": poses, "links": links}, "poses", "")
+    choice = RobotModelChoice({"poses": poses, "links": links}, "poses", "", metric)
     total, se = choice.difference("links")
     if total < -se:
         reason = (
@@ -613,12 +705,12 @@ def choose_robot_model(
             f"{-total / max(se, 1e-300):.1f} standard errors of the difference (a model with more "
             "freedom must beat a simpler one by more than one)"
         )
-        return RobotModelChoice(choice.fits, "links", reason)
+        return replace(choice, chosen="links", reason=reason)
     reason = (
         "the link model does not predict the held-out poses better than the poses as reported "
         f"by more than one standard error of the difference ({-total:.3g} against {se:.3g})"
     )
-    return RobotModelChoice(choice.fits, "poses", reason)
+    return replace(choice, reason=reason)
 
 
 # --------------------------------------------------------------------------------------------
