@@ -552,23 +552,26 @@ def refit_held_out(
     max_iterations: int = 50,
 ) -> Array:
     r"""The EXACT leave-one-pose-out held-out residuals (n, 6) of a :func:`fit_links` fit: for
-    each pose ``v``, the fit again without it (from ``fit``'s X, Y, link errors, levels and
-    prior), and pose ``v``'s camera residual at the refit's flange pose ``T(q_v; E_{-v})``,
-    whitened by ``metric`` (rotation, translation; their squared norms are the refit's
-    ``fit.held_out``). With ``hyperparameters`` the refit
-    re-estimates what :func:`fit_links` estimates from the data (the camera levels and, with a
-    prior, the prior's sizes by :func:`estimate_prior`) without pose ``v``; without, they are
-    held at ``fit``'s, and the refit's held-out error is what the one-step ``fit.held_out``
-    approximates (``e_v = |(I - H_v)^{-1} r_v|^2`` on a linear problem, exactly)."""
+    each pose ``v``, the fit again without it, and pose ``v``'s camera residual at the refit's
+    flange pose ``T(q_v; E_{-v})``, whitened by ``metric`` (rotation, translation; their
+    squared norms are the refit's ``fit.held_out``). With ``hyperparameters`` the refit is
+    :func:`fit_links`' whole fit on the other poses (from ``fit``'s X, Y and levels, the nominal
+    links and, with a prior, :data:`PRIOR_START`): the camera levels and the prior's sizes
+    re-estimated without pose ``v``. Without, they are held at ``fit``'s and the refit starts
+    at ``fit``'s state: its held-out error is what the one-step ``fit.held_out`` approximates
+    (``e_v = |(I - H_v)^{-1} r_v|^2`` on a linear problem, exactly)."""
     n = len(joints)
     out = np.empty((n, 6))
-    start = State((fit.X, fit.Y, *(() if fit.errors is None else tuple(fit.errors))))
+    links = () if fit.errors is None else tuple(fit.errors)
+    if hyperparameters:
+        links = tuple(np.eye(4) for _ in links)
+    start = State((fit.X, fit.Y, *links))
     estimate = hyperparameters and fit.prior is not None
     for v in range(n):  # one refit per pose: the exact leave-one-out has no batched form
         keep = np.arange(n) != v
         problem = LinkProblem(
-            chain, joints[keep], T_cam_target[keep], setup, fit.levels, fit.prior,
-            estimate_levels=hyperparameters,
+            chain, joints[keep], T_cam_target[keep], setup, fit.levels,
+            PRIOR_START if estimate else fit.prior, estimate_levels=hyperparameters,
         )  # fmt: skip
         fixed = problem.gauge() if problem.k else None
         state = _settle(problem, start, fixed, estimate, max_iterations).state
