@@ -693,7 +693,7 @@ def choose_robot_model(
     are the scale of that whole residual, per part, so that each part of a held-out error
     counts by its own expected size. ``auto``'s camera levels are only the camera's part of a
     split of that noise between the robot and the camera, which a few poses may not separate
-    (one part near zero): whitened by them, that part alone decided the choice."""
+    (one part near zero): whitened by them, that part alone would decide the choice."""
     poses = fit_links(chain, joints, T_cam_target, setup, X0, Y0, levels, None, levels)
     metric = poses.levels
     poses = _in_metric(poses, levels, metric)
