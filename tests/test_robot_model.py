@@ -266,18 +266,22 @@ def test_report_shows_the_robot_model() -> None:
 def test_compare_takes_the_link_models_own_covariance() -> None:
     """Two calibrations of one rig with the link model: compare uses the link model's own
     covariance of (X, Y) (12 x 12, its correlations: not the pose likelihood's), whose blocks
-    are the reported ones, and finds no move; a camera moved by 6 mm is found."""
+    are the reported ones, finds no move and says the test is conservative on such pairs; a
+    camera moved by 6 mm is found."""
+    from handeye.compare import covariance_dict
+
     d = rig("ur5e", 40, "eye-in-hand", 9, reading_deg=0.005)
     kw = {"joints": d["q"], "kinematics": d["chain"], "robot_model": "links"}
     a = handeye.calibrate(d["G"][:20], d["C"][:20], **{**kw, "joints": d["q"][:20]})
     b = handeye.calibrate(d["G"][20:], d["C"][20:], **{**kw, "joints": d["q"][20:]})
     same = handeye.compare(a, b)
     assert not same.moved
+    assert any("conservative" in n for n in same.notes)  # both the link model: said
+    from_files = handeye.compare({**a.to_dict(), **covariance_dict(a)}, b.to_dict())
+    assert any("conservative" in n for n in from_files.notes)
     # the sandwich over 20 poses is an estimate of n - 1 = 19 degrees of freedom: an F law
     assert a.uncertainty is not None and a.uncertainty.kind == "sandwich"
     assert np.isfinite(same.X.denominator_dof) and np.isfinite(same.total.denominator_dof)
-    from handeye.compare import covariance_dict
-
     cov = covariance_dict(a)["covariance"]
     assert cov["correlations"] == "full"
     C = np.array(cov["matrix"], dtype=float)

@@ -132,6 +132,7 @@ class _Side:
     # Wishart degrees of freedom of a jackknife (inf: none)
     perturbations: Array = field(default_factory=lambda: np.zeros((0, 12, 12)))
     dof: float = float("inf")
+    links: bool = False  # X and Y of the robot's link model
 
 
 @dataclass(frozen=True)
@@ -456,7 +457,8 @@ def _side(value: Any, name: str) -> _Side:
         C, full = covariance_12(value)
         frames = (cal.frames.of_X(cal.setup), cal.frames.of_Y(cal.setup))
         (E, adjustment), dof = _noise_terms(value, C), _jackknife_dof(value)
-        return _Side(name, cal.setup, value.X, value.Y, frames, C + adjustment, full, E, dof)
+        links = _link_model(cal)
+        return _Side(name, cal.setup, value.X, value.Y, frames, C + adjustment, full, E, dof, links)
     if isinstance(value, Mapping):
         return _side_from_dict(value, name)
     raise InputError(
@@ -509,6 +511,8 @@ def _side_from_dict(d: Mapping[str, Any], name: str) -> _Side:
         raise InputError(f"{name}: not a handeye result (setup is {setup!r})")
     X, fx = _transform(d, "X", name)
     Y, fy = _transform(d, "Y", name)
+    record = d.get("robot_model")
+    links = isinstance(record, Mapping) and record.get("chosen") == "links"
     cov = d.get("covariance")
     if isinstance(cov, Mapping) and "matrix" in cov:
         C = _matrix(cov["matrix"], (12, 12), f"{name}: covariance.matrix")
@@ -526,9 +530,8 @@ def _side_from_dict(d: Mapping[str, Any], name: str) -> _Side:
         if cov.get("adjustment") is not None:
             adjustment = _matrix(cov["adjustment"], (12, 12), f"{name}: covariance.adjustment")
             C = C + np.where(np.isnan(adjustment), 0.0, adjustment)
-        return _Side(
-            name, str(setup), X, Y, (fx, fy), C, full, E, float("inf") if dof is None else dof
-        )
+        dof = float("inf") if dof is None else dof
+        return _Side(name, str(setup), X, Y, (fx, fy), C, full, E, dof, links)
     else:
         C = np.zeros((12, 12))
         C[:6, :6] = _diagonal(d["X"], "X", name)
@@ -536,7 +539,7 @@ def _side_from_dict(d: Mapping[str, Any], name: str) -> _Side:
         bad = np.isnan(np.diag(C))
         C = np.where(np.isnan(C), 0.0, C) + _nan_rows(bad)
         full = False
-    return _Side(name, str(setup), X, Y, (fx, fy), C, full)
+    return _Side(name, str(setup), X, Y, (fx, fy), C, full, links=links)
 
 
 # --------------------------------------------------------------------------------------------
@@ -712,6 +715,12 @@ def compare(
                 f"{side.name}: no correlations between X and Y (or between the axes) known; "
                 "the test is approximate"
             )
+    if a.links and b.links:
+        notes.append(
+            "both are the robot's link model: on such pairs the test is conservative (1% false "
+            "alarms at the 5% level, 84% detection of a 1 mm / 0.1 deg camera move where the same "
+            "pairs without joints give 99.5%: docs/benchmarks.md, 'Compare')"
+        )
     undetermined = [COVARIANCE_PARAMETERS[i] for i in np.flatnonzero(np.isnan(np.diag(C)))]
     if undetermined:
         notes.append(f"left out (not determined by the motions): {', '.join(undetermined)}")
