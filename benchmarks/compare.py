@@ -114,10 +114,10 @@ def bound(setup, X, Y, G_true, noise, n):
     return sum(cramer_rao_bound(G_true[h], C0[h], X, Y, **kw) for h in (slice(n), slice(n, None)))
 
 
-def decision(S: np.ndarray):
-    """The decision of ``handeye.compare`` with the covariance ``S`` of the difference known: a
-    function of differences (k, 12) giving the smaller "only it changed" p-value (chi-square, 6
-    dof), and the threshold it is compared with (Bonferroni's, LEVEL / 2)."""
+def smaller_p(S: np.ndarray):
+    """The smaller "only it changed" p-value (chi-square, 6 dof) of differences (k, 12) whose
+    covariance ``S`` is known: ``handeye.compare``'s decision with it is ``smaller_p(d) < LEVEL /
+    2`` (Bonferroni)."""
     from scipy.stats import chi2
 
     from handeye.compare import _whitening
@@ -127,7 +127,7 @@ def decision(S: np.ndarray):
     def p_min(d: np.ndarray) -> np.ndarray:
         return np.minimum(*(chi2.sf(np.sum((d @ b) ** 2, axis=1), 6) for b in B))
 
-    return p_min, LEVEL / 2
+    return p_min
 
 
 def trial(task: tuple) -> dict:
@@ -149,10 +149,10 @@ def trial(task: tuple) -> dict:
     m = handeye.calibrate(G[n:], moved_camera(setup, X, Y, G_true[n:], noise, gen), **second)
     out = {}
     sim = REGIMES[regime][0] == "sim"
-    exact = decision(bound(setup, X, Y, G_true, noise, n)) if sim else None
+    exact = smaller_p(bound(setup, X, Y, G_true, noise, n)) if sim else None
     for label, new in (("null", b), ("moved", m)):
         d = tangent_difference(np.stack([new.X, new.Y]), np.stack([a.X, a.Y])).reshape(1, 12)
-        out[f"{label} exact"] = bool(exact[0](d)[0] < exact[1]) if exact else float("nan")
+        out[f"{label} exact"] = bool(exact(d)[0] < LEVEL / 2) if exact else float("nan")
         full = handeye.compare(a, new, alpha=LEVEL)
         diag = handeye.compare(a.to_dict(), new.to_dict(), alpha=LEVEL)
         cam = full.camera
@@ -218,14 +218,13 @@ def oracle(regime: str, seed: int, n: int) -> tuple[float, ...]:
     lam_block = float(d[cam] @ np.linalg.solve(S[cam, cam], d[cam]))
     # the decision itself, by Monte Carlo of the difference: either "only it changed" test
     draws = np.random.default_rng(seed).multivariate_normal(d, S, size=400)
-    p_of, threshold = decision(S)
-    p_min = p_of(draws)
+    p_min = smaller_p(S)(draws)
     return (
         float(norm.sf(norm.isf(LEVEL) - np.sqrt(lam))),
         float(ncx2.sf(chi2.isf(LEVEL, 12), 12, lam)),
         float(ncx2.sf(chi2.isf(LEVEL, 6), 6, lam_block)),
         float(ncx2.sf(chi2.isf(LEVEL, 6), 6, lam)),
-        float(np.mean(p_min < threshold)),
+        float(np.mean(p_min < LEVEL / 2)),
     )
 
 

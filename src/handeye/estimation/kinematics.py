@@ -651,8 +651,7 @@ class RobotModelChoice:
         fit = self.fits[name]
         if metric is None or self.metric is None or fit.held_out_rows is None:
             return fit.held_out
-        rows = fit.held_out_rows * np.repeat(np.divide(self.metric, metric), 3)
-        return np.asarray(np.sum(rows * rows, axis=1), dtype=np.float64)
+        return _in_metric(fit, self.metric, metric).held_out
 
     def difference(
         self, name: str, reference: str = "poses", metric: tuple[float, float] | None = None
