@@ -13,8 +13,9 @@ Regimes: ``handeye.sim.simulate`` with its typical noise (robot 0.02 deg / 0.2 m
 deg / 1 mm) and with a precise camera (0.05 deg / 0.5 mm); ``handeye.sim.simulate_arm`` (UR5e,
 Panda, iiwa 14 in turn: the arm's systematic errors, identical in both halves, as for one robot
 recalibrated; camera 0.05 deg / 0.5 mm), and the same calibrated with the joint readings and
-the arm's chain (``robot_model="auto"``: the link model where held-out prediction chooses it,
-its own 12 x 12 covariance, the sandwich over the poses). Each with the full covariance
+the arm's chain (``robot_model="auto"``: the link model where held-out prediction chooses it;
+compare takes the part of the intervals the arm's link errors account for, the same in both
+halves, out of the covariance of their difference). Each with the full covariance
 (Calibration objects, or result files with their ``covariance``) and with the per-axis sigmas
 alone (result files without it).
 

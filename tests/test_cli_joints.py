@@ -353,3 +353,29 @@ def test_joints_from_a_bag(sim, from_files, tmp_path, capsys):
     from_bag = calibrated(argv, capsys)
     np.testing.assert_allclose(from_bag["X"]["matrix"], from_files["X"]["matrix"], atol=1e-6)
     assert from_bag["robot_model"]["chosen"] == from_files["robot_model"]["chosen"]
+
+
+def test_compare_two_calibrations_with_the_arms_chain(tmp_path, capsys):
+    """``handeye calibrate --joints --arm`` writes the part of the interval the arm's link
+    errors account for (``covariance.link_errors``), and ``handeye compare`` of two such files
+    takes it out of the covariance of the difference, and says so; without it (a file of an
+    older version) the same pair is compared on the whole intervals."""
+    results = []
+    for seed in (1, 2):
+        folder = tmp_path / f"s{seed}"
+        args = ["simulate", "--arm", "ur5e", "--poses", "20", "--seed", str(seed)]
+        assert main([*args, "-o", str(folder)]) == 0
+        out = tmp_path / f"s{seed}.json"
+        assert main(["calibrate", *joint_files(folder), "-o", str(out)]) == 0
+        results.append(out)
+    shared = json.loads(results[0].read_text())["covariance"]["link_errors"]
+    assert shared["chain"] == "ur5e" and len(shared["sensitivity"]) == 12
+    assert len(shared["sensitivity"][0]) == 30 and len(shared["prior"]) == 30  # 5 inner links
+    capsys.readouterr()
+    assert main(["compare", *map(str, results)]) in (0, 1)
+    assert "is taken out of the covariance of the difference" in capsys.readouterr().out
+    older = json.loads(results[0].read_text())
+    del older["covariance"]["link_errors"]
+    results[0].write_text(json.dumps(older))
+    assert main(["compare", *map(str, results)]) in (0, 1)
+    assert "taken out" not in capsys.readouterr().out

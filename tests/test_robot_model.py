@@ -12,7 +12,14 @@ import pytest
 
 import handeye
 from handeye.estimation import kinematics
-from handeye.estimation.engine import SE3Block, State, least_squares, retract
+from handeye.estimation.engine import (
+    SE3Block,
+    State,
+    covariance_of,
+    least_squares,
+    normal_equations,
+    retract,
+)
 from handeye.estimation.kinematics import (
     Chain,
     LinkProblem,
@@ -20,6 +27,7 @@ from handeye.estimation.kinematics import (
     choose_robot_model,
     gauge_projector,
     pose_sensitivity,
+    prior_parts,
 )
 from handeye.geometry import (
     matrix_from_rotvec,
@@ -85,7 +93,8 @@ def rig(
         C = transform_inverse(Y) @ G @ X
     C = add_noise(C, np.radians(camera[0]), camera[1] / 1e3, gen)
     readings = q + np.radians(reading_deg) * gen.standard_normal(q.shape)
-    return {"chain": chain, "q": readings, "G": chain.forward(readings), "C": C, "X": X, "Y": Y}
+    G_reported = chain.forward(readings)
+    return {"chain": chain, "q": readings, "G": G_reported, "C": C, "X": X, "Y": Y, "E": E}
 
 
 @pytest.mark.parametrize("name", sorted(ARMS))
@@ -263,11 +272,73 @@ def test_report_shows_the_robot_model() -> None:
     assert "from the leverage-corrected sandwich over the poses" in html  # the covariance named
 
 
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_prior_bias_is_the_shrinkage_of_the_arms_link_errors(seed: int) -> None:
+    """On exact camera poses of an arm whose links are off by ``e``, a link fit with a prior
+    (its levels held) lands at ``B e`` from the truth, ``B`` its ``prior_bias`` (the linear
+    model's ``-(S^-1)_xE P_E``): the prior's pull towards the nominal links, which the same arm
+    gives every calibration of it; and the noise's part of the covariance is the rest of it
+    (``S^-1 F S^-1 + (S^-1 P S^-1)_xx = S^-1``)."""
+    d = rig("ur5e", 15, "eye-in-hand", seed, camera=(0.0, 0.0))
+    levels, prior = (np.radians(0.05), 0.5e-3), (np.radians(0.05), np.radians(0.05), 0.5e-3)
+    problem = LinkProblem(d["chain"], d["q"], d["C"], "eye-in-hand", levels, prior)
+    problem.estimate_levels = False
+    state = State((d["X"], d["Y"], *(np.eye(4) for _ in range(problem.k))))
+    solution = least_squares(problem, state, fixed=problem.gauge())
+    noise, B = prior_parts(problem, solution, problem.gauge())
+    moved = tangent_difference(np.stack(solution.state.globals[:2]), np.stack([d["X"], d["Y"]]))
+    e = np.concatenate([np.r_[rotvec_from_matrix(E[:3, :3]), E[:3, 3]] for E in d["E"]])
+    assert np.linalg.norm(moved) > 1e-5  # the prior does pull
+    np.testing.assert_allclose(moved.ravel(), B @ e, atol=2e-3 * np.linalg.norm(moved))
+    C = covariance_of(solution.reduced.S, problem.gauge())[:12, :12]
+    shrinkage = np.linalg.eigvalsh(C - noise)  # the prior's part, B P_E^-1 B^T: PSD, not zero
+    assert shrinkage.min() > -1e-9 * shrinkage.max() and shrinkage.max() > 0.01 * np.trace(C)
+
+
+def test_the_link_models_bias_record_splits_its_linearised_covariance() -> None:
+    """With the link model chosen, the record's noise part and the prior's bias under the
+    prior, ``noise + B Sigma_E B^T``, make the fit's linearised covariance (``S^-1``, to the
+    first order of the link errors that ``Sigma_E`` is taken at); each
+    camera level's perturbation is the covariance's response to that level, ``dC/d log p_c``
+    (central differences) times ``sqrt(2 / nu_c)``."""
+    d = rig("ur5e", 20, "eye-in-hand", 3)
+    cal = handeye.calibrate(d["G"], d["C"], joints=d["q"], kinematics=d["chain"])
+    assert cal.robot_model is not None and cal.robot_model.chosen == "links"
+    bias = cal.robot_model.bias
+    assert bias is not None and cal.uncertainty is not None
+    whole = bias.noise + bias.sensitivity @ bias.prior @ bias.sensitivity.T
+    C = cal.uncertainty.linearised  # the prior's covariance at the nominal links: to 1e-3
+    np.testing.assert_allclose(whole, C, rtol=0, atol=1e-3 * np.abs(C).max())
+    candidate = next(c for c in cal.robot_model.candidates if c["name"] == "links")
+    noise = candidate["camera_noise"]
+    levels = np.array([np.radians(noise["rotation_deg"]), noise["translation_mm"] / 1e3])
+    prior = kinematics.prior_from_dict(candidate["prior"])
+    state = State((cal.X, cal.Y, *cal.robot_model.errors))
+
+    def covariance(scale: np.ndarray) -> np.ndarray:
+        problem = LinkProblem(d["chain"], d["q"], d["C"], "eye-in-hand", levels * scale, prior)
+        ev = problem.evaluate(state)
+        S = normal_equations(problem.linearize(state, ev), ev, np.ones(len(ev.rows)), 0.0).S
+        return covariance_of(S, problem.gauge())[:12, :12]
+
+    problem = LinkProblem(d["chain"], d["q"], d["C"], "eye-in-hand", tuple(levels), prior)
+    E = kinematics.level_perturbations(problem, state, np.ones(20 + problem.k), problem.gauge())
+    for c in range(2):
+        step = np.ones(2)
+        step[c] = np.exp(0.5e-3)  # sigma_c, so p_c = sigma_c^2 moves by a factor exp(1e-3)
+        dC = (covariance(step) - covariance(1.0 / step)) / 2e-3  # dC / d log p_c
+        r = np.sum(E[c] * dC) / np.sum(dC * dC)  # sqrt(2 / nu_c)
+        assert 20.0 < 2.0 / r**2 < 60.0  # 3 n = 60 rows less their leverages
+        np.testing.assert_allclose(E[c], r * dC, rtol=1e-3, atol=1e-6 * np.abs(E[c]).max())
+
+
 def test_compare_takes_the_link_models_own_covariance() -> None:
     """Two calibrations of one rig with the link model: compare uses the link model's own
     covariance of (X, Y) (12 x 12, its correlations: not the pose likelihood's), whose blocks
-    are the reported ones, finds no move and says the test is conservative on such pairs; a
-    camera moved by 6 mm is found."""
+    are the reported ones, finds no move, and takes out the part the arm's link errors give
+    both (said in a note; the same test from the result files, which carry that part); without
+    it (a file written before), it says the test is conservative; a camera moved by 6 mm is
+    found."""
     from handeye.compare import covariance_dict
 
     d = rig("ur5e", 40, "eye-in-hand", 9, reading_deg=0.005)
@@ -276,9 +347,11 @@ def test_compare_takes_the_link_models_own_covariance() -> None:
     b = handeye.calibrate(d["G"][20:], d["C"][20:], **{**kw, "joints": d["q"][20:]})
     same = handeye.compare(a, b)
     assert not same.moved
-    assert any("conservative" in n for n in same.notes)  # both the link model: said
-    from_files = handeye.compare({**a.to_dict(), **covariance_dict(a)}, b.to_dict())
-    assert any("conservative" in n for n in from_files.notes)
+    assert any("is taken out" in n for n in same.notes)
+    files = [json.loads(json.dumps({**c.to_dict(), **covariance_dict(c)})) for c in (a, b)]
+    np.testing.assert_allclose(handeye.compare(*files).p_value, same.p_value, rtol=1e-9)
+    del files[0]["covariance"]["link_errors"]  # a file written before: the whole intervals
+    assert any("conservative" in n for n in handeye.compare(*files).notes)
     # the sandwich over 20 poses is an estimate of n - 1 = 19 degrees of freedom: an F law
     assert a.uncertainty is not None and a.uncertainty.kind == "sandwich"
     assert np.isfinite(same.X.denominator_dof) and np.isfinite(same.total.denominator_dof)
@@ -362,13 +435,13 @@ def test_link_share_is_zero_without_link_errors_and_adds_to_the_pose_interval() 
     zero = RobotModelChoice(
         {**choice.fits, "links": replace(choice.fits["links"], prior=(0.0, 0.0, 0.0))}, "poses", ""
     )
-    share, sigma, _ = link_share(d["chain"], d["q"], d["C"], "eye-in-hand", zero, "poses")
+    share, sigma, *_ = link_share(d["chain"], d["q"], d["C"], "eye-in-hand", zero, "poses")
     assert np.all(share == 0.0) and np.all(sigma == 0.0)
     assert plain.uncertainty is not None
     base = plain.uncertainty.reported
     same = plain.uncertainty.with_link_errors(share, "none").reported
     np.testing.assert_array_equal(same[0], base[0])
-    share, sigma, _ = link_share(d["chain"], d["q"], d["C"], "eye-in-hand", choice, "poses")
+    share, sigma, *_ = link_share(d["chain"], d["q"], d["C"], "eye-in-hand", choice, "poses")
     assert np.min(np.linalg.eigvalsh(share)) > -1e-12 * np.max(np.abs(share))
     np.testing.assert_allclose(sigma @ gauge_projector(d["chain"]), sigma, atol=1e-18)
     cal = handeye.calibrate(d["G"], d["C"], joints=d["q"], kinematics=d["chain"])

@@ -84,6 +84,20 @@ A_Y)``, ``A_b = R_b^{1/2} L_b^{-1/2}``). From a result file: its ``covariance`` 
 written by ``handeye calibrate``), else the per-axis 1-sigma ``std_rotation_deg`` and
 ``std_translation_mm`` alone (no correlations: the test is then approximate, and said so in
 ``notes``).
+
+Two calibrations of one arm with its chain (joint readings, ``robot_model="auto"`` or
+``"links"``: both record a :class:`~handeye.records.LinkBias`, in a file the ``covariance``'s
+``link_errors``). Their (X, Y) move with the arm's true link errors ``e``, the same in both, by
+``B_a e`` and ``B_b e`` (for the link model the prior's shrinkage ``-(S^-1)_xE P_E``, for the
+poses as reported the fit's sensitivity ``G``), so the covariance of the difference is
+
+.. math::
+    C_d = N_a + N_b + (B_a - B_b) \Sigma_E (B_a - B_b)^T,
+
+``N`` each one's noise part (for the link model ``S^-1 F S^-1``, the linearised covariance
+without the prior's part, with its camera levels' perturbations in the law; not its floored
+sandwich, whose floor keeps the sandwich's upward scatter over 20 poses and 42 parameters and
+drops the rest) and ``Sigma_E`` the mean of their priors' covariances.
 """
 
 from __future__ import annotations
@@ -97,6 +111,7 @@ from numpy.typing import NDArray
 
 from handeye.errors import InputError
 from handeye.geometry import tangent_difference
+from handeye.records import LinkBias
 from handeye.result import Calibration
 
 __all__ = [
@@ -133,6 +148,7 @@ class _Side:
     perturbations: Array = field(default_factory=lambda: np.zeros((0, 12, 12)))
     dof: float = float("inf")
     links: bool = False  # X and Y of the robot's link model
+    bias: LinkBias | None = None  # what another calibration of the same arm shares
 
 
 @dataclass(frozen=True)
@@ -433,6 +449,21 @@ def covariance_dict(calibration: Any) -> dict[str, Any]:
     u = _pose_level(calibration).uncertainty  # type: ignore[union-attr]
     dof = _jackknife_dof(calibration)
     E, adjustment = _noise_terms(calibration, C)
+    record = _pose_level(calibration).robot_model  # type: ignore[union-attr]
+    bias = record.bias if record is not None else None
+    shared = (
+        {}
+        if bias is None
+        else {
+            "link_errors": {
+                "chain": bias.chain,
+                "noise": _listed(bias.noise),
+                "sensitivity": _listed(bias.sensitivity),
+                "prior": _listed(bias.prior),
+                "perturbations": [_listed(M) for M in bias.perturbations],
+            }
+        }
+    )
     return {
         "covariance": {
             "parameters": list(COVARIANCE_PARAMETERS),
@@ -443,6 +474,7 @@ def covariance_dict(calibration: Any) -> dict[str, Any]:
             "perturbations": [_listed(M) for M in E],
             "adjustment": _listed(adjustment),
             "dof": None if np.isinf(dof) else dof,
+            **shared,
         }
     }
 
@@ -458,7 +490,12 @@ def _side(value: Any, name: str) -> _Side:
         frames = (cal.frames.of_X(cal.setup), cal.frames.of_Y(cal.setup))
         (E, adjustment), dof = _noise_terms(value, C), _jackknife_dof(value)
         links = _link_model(cal)
-        return _Side(name, cal.setup, value.X, value.Y, frames, C + adjustment, full, E, dof, links)
+        bias = cal.robot_model.bias if cal.robot_model is not None else None
+        if bias is not None:
+            bias = replace(bias, noise=bias.noise + adjustment)
+        return _Side(
+            name, cal.setup, value.X, value.Y, frames, C + adjustment, full, E, dof, links, bias
+        )
     if isinstance(value, Mapping):
         return _side_from_dict(value, name)
     raise InputError(
@@ -505,6 +542,30 @@ def _diagonal(part: Mapping[str, Any], key: str, name: str) -> Array:
     return np.diag(np.square(np.array(values)))
 
 
+def _bias_from_dict(part: Any, name: str) -> LinkBias | None:
+    """The ``covariance.link_errors`` of a result file (:func:`covariance_dict`), or None."""
+    if part is None:
+        return None
+    where = f"{name}: covariance.link_errors"
+    if not isinstance(part, Mapping) or not {"chain", "noise", "sensitivity", "prior"} <= set(part):
+        raise InputError(f"{where}: expected 'chain', 'noise', 'sensitivity' and 'prior'")
+    sensitivity = part["sensitivity"]
+    m = len(sensitivity[0]) if isinstance(sensitivity, list) and sensitivity else 0
+    if not isinstance(sensitivity, list) or m == 0:
+        raise InputError(f"{where}.sensitivity: expected a 12xm list of numbers")
+    E = [
+        _matrix(M, (12, 12), f"{where}.perturbations[{j}]")
+        for j, M in enumerate(part.get("perturbations") or [])
+    ]
+    return LinkBias(
+        str(part["chain"]),
+        _matrix(sensitivity, (12, m), f"{where}.sensitivity"),
+        _matrix(part["prior"], (m, m), f"{where}.prior"),
+        _matrix(part["noise"], (12, 12), f"{where}.noise"),
+        np.array(E).reshape(-1, 12, 12),
+    )
+
+
 def _side_from_dict(d: Mapping[str, Any], name: str) -> _Side:
     setup = d.get("setup")
     if setup not in ("eye-in-hand", "eye-to-hand"):
@@ -527,11 +588,16 @@ def _side_from_dict(d: Mapping[str, Any], name: str) -> _Side:
         if dof is not None and not (isinstance(dof, (int, float)) and dof > 0):
             raise InputError(f"{name}: covariance.dof must be a positive number; got {dof!r}")
         E = np.where(np.isnan(E), 0.0, E)
+        adjustment = np.zeros((12, 12))
         if cov.get("adjustment") is not None:
             adjustment = _matrix(cov["adjustment"], (12, 12), f"{name}: covariance.adjustment")
-            C = C + np.where(np.isnan(adjustment), 0.0, adjustment)
+            adjustment = np.where(np.isnan(adjustment), 0.0, adjustment)
+        C = C + adjustment
         dof = float("inf") if dof is None else dof
-        return _Side(name, str(setup), X, Y, (fx, fy), C, full, E, dof, links)
+        bias = _bias_from_dict(cov.get("link_errors"), name)
+        if bias is not None:
+            bias = replace(bias, noise=bias.noise + adjustment)
+        return _Side(name, str(setup), X, Y, (fx, fy), C, full, E, dof, links, bias)
     else:
         C = np.zeros((12, 12))
         C[:6, :6] = _diagonal(d["X"], "X", name)
@@ -607,14 +673,39 @@ def _whitening(C: Array, tested: NDArray[np.bool_]) -> Array:
     return inverse[:, tested] @ (Vm[:, kept] / np.sqrt(wm[kept])) / s[:, None]
 
 
+def _terms(a: _Side, b: _Side) -> tuple[_Side, ...]:
+    r"""The terms of the covariance of the difference of two calibrations: each one's own; or,
+    when both carry the bias of one arm's link errors (:class:`~handeye.records.LinkBias`, the
+    same chain), each one's noise part and the term of their biases, ``(B_a - B_b) Sigma
+    (B_a - B_b)^T`` (``Sigma`` the mean of their priors): the arm's errors are the same in both,
+    so the part of each interval they account for cancels where the two sensitivities agree."""
+    ba, bb = a.bias, b.bias
+    if ba is None or bb is None or ba.chain != bb.chain:
+        return a, b
+    if ba.sensitivity.shape != bb.sensitivity.shape:
+        return a, b
+    D = ba.sensitivity - bb.sensitivity
+    bad = np.isnan(np.diag(a.covariance)) | np.isnan(np.diag(b.covariance))
+    common = D @ (0.5 * (ba.prior + bb.prior)) @ D.T + _nan_rows(bad)
+    arm = _Side("the arm's link errors", a.setup, a.X, a.Y, a.frames, common, True)
+
+    def noise(side: _Side, bias: LinkBias) -> _Side:  # a link model's: linearised, not a sum
+        dof = float("inf") if side.links else side.dof
+        E = np.concatenate([side.perturbations, bias.perturbations])
+        return replace(side, covariance=bias.noise, perturbations=E, dof=dof)
+
+    return noise(a, ba), noise(b, bb), arm
+
+
 def _change(
-    which: str, d: Array, sides: tuple[_Side, _Side], index: slice, others_free: bool = False
+    which: str, d: Array, sides: tuple[_Side, ...], index: slice, others_free: bool = False
 ) -> Change:
     """The test of the ``index`` components: "only they changed", or with ``others_free`` (the
-    other transform moved) on their own block alone, ``d_X^T C_XX^-1 d_X``."""
+    other transform moved) on their own block alone, ``d_X^T C_XX^-1 d_X``; ``sides`` the terms
+    of the covariance of the difference (:func:`_terms`)."""
     from scipy import stats
 
-    C = sides[0].covariance + sides[1].covariance
+    C = np.sum([side.covariance for side in sides], axis=0)
     tested = np.zeros(12, dtype=bool)
     tested[index] = True
     ok = ~np.isnan(np.diag(C)) & (tested if others_free else True)
@@ -707,7 +798,8 @@ def compare(
     a, b = _side(old, "OLD"), _side(new, "NEW")
     _check_same_rig(a, b)
     d = tangent_difference(np.stack([b.X, b.Y]), np.stack([a.X, a.Y])).ravel()
-    C = a.covariance + b.covariance
+    sides = _terms(a, b)
+    C = np.sum([side.covariance for side in sides], axis=0)
     notes = []
     for side in (a, b):
         if not side.full:
@@ -715,17 +807,23 @@ def compare(
                 f"{side.name}: no correlations between X and Y (or between the axes) known; "
                 "the test is approximate"
             )
-    if a.links and b.links:
+    if len(sides) > 2:
         notes.append(
-            "both are the robot's link model: on such pairs the test is conservative (1% false "
-            "alarms at the 5% level, 84% detection of a 1 mm / 0.1 deg camera move where the same "
-            "pairs without joints give 99.5%: docs/benchmarks.md, 'Compare')"
+            "both are calibrated with the arm's chain: the part of their intervals owed to its "
+            "link errors, the same in both, is taken out of the covariance of the difference "
+            "where their sensitivities to them agree"
+        )
+    elif a.links and b.links:
+        notes.append(
+            "both are the robot's link model, without the part of their intervals that the arm's "
+            "link errors account for (results written before it was recorded): the test is "
+            "conservative (1% false alarms at the 5% level: docs/benchmarks.md, 'Compare')"
         )
     undetermined = [COVARIANCE_PARAMETERS[i] for i in np.flatnonzero(np.isnan(np.diag(C)))]
     if undetermined:
         notes.append(f"left out (not determined by the motions): {', '.join(undetermined)}")
-    total = _change("X and Y", d, (a, b), slice(0, 12))
-    X, Y = _change("X", d, (a, b), slice(0, 6)), _change("Y", d, (a, b), slice(6, 12))
+    total = _change("X and Y", d, sides, slice(0, 12))
+    X, Y = _change("X", d, sides, slice(0, 6)), _change("Y", d, sides, slice(6, 12))
     if np.isnan(X.p_value) or np.isnan(Y.p_value):
         raise InputError(
             "the covariances are too uncertain for a test (a jackknife over too few views): "
@@ -739,10 +837,10 @@ def compare(
             "of 12 components: the joint p-value is Bonferroni's of X's and Y's"
         )
     if p < alpha and X.p_value <= Y.p_value:  # X moved: Y tested with X's change free
-        Y = _change("Y", d, (a, b), slice(6, 12), others_free=True)
+        Y = _change("Y", d, sides, slice(6, 12), others_free=True)
         notes.append("Y tested on its own components, X's change left free")
     elif p < alpha:
-        X = _change("X", d, (a, b), slice(0, 6), others_free=True)
+        X = _change("X", d, sides, slice(0, 6), others_free=True)
         notes.append("X tested on its own components, Y's change left free")
     return Comparison(
         setup=a.setup,

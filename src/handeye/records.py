@@ -30,6 +30,7 @@ __all__ = [
     "NOISE_NOTE",
     "ClosedFormSummary",
     "CornerRefinement",
+    "LinkBias",
     "NoiseLevels",
     "NoiseSource",
     "Observability",
@@ -464,6 +465,28 @@ class TimeAlignment:
 
 
 @dataclass(frozen=True)
+class LinkBias:
+    """What a calibration with an arm's chain shares with any other calibration of the same
+    arm (:func:`handeye.compare`): its (X, Y) moves with the arm's true inner link errors ``e``
+    (off the directions X and Y absorb) by ``sensitivity @ e`` (12, 6 (n - 1)), a bias that the
+    same errors give both; ``prior`` the covariance of ``e`` at the prior's estimated sizes
+    (6 (n - 1) square); ``noise`` (12, 12) the covariance of (X, Y) that this data set's noise
+    gives, without that part, and ``perturbations`` (m, 12, 12) its own uncertainty (the
+    estimated camera levels', for :func:`handeye.compare`'s law). For the link model, the
+    prior's shrinkage and the noise's part of its linearised covariance
+    (:class:`~handeye.estimation.kinematics.LinkFit` ``prior_bias``, ``noise_covariance``: with
+    the prior's part they make the linearised covariance); for the poses as reported, the pose
+    fit's sensitivity ``G`` (:func:`~handeye.robot_model.link_share`) and its covariance of the
+    kind it reports."""
+
+    chain: str
+    sensitivity: Array
+    prior: Array
+    noise: Array
+    perturbations: Array = field(default_factory=lambda: np.zeros((0, 12, 12)), repr=False)
+
+
+@dataclass(frozen=True)
 class RobotModel:
     """The robot's error model, chosen by held-out prediction (:mod:`handeye.robot_model`):
     ``chosen`` (``"poses"``: the reported poses with white noise, as ``auto`` fits them; or
@@ -482,7 +505,9 @@ class RobotModel:
     to the covariance of (X, Y) (``G Sigma_E G^T``, ``G`` the result's sensitivity to them), or,
     for the link model at the pose level, what marginalising them added; its ``source`` and
     whether it is ``included`` in the reported covariance (JSON ``link_share``: the 1-sigma of
-    X and Y it accounts for, ``source``, ``included``)."""
+    X and Y it accounts for, ``source``, ``included``); ``bias`` (:class:`LinkBias`, not in
+    this record's JSON: in the result's ``covariance``) the part of that interval two
+    calibrations of the arm share, at the pose level with the share included."""
 
     chain: str
     joint_names: tuple[str, ...]
@@ -497,6 +522,7 @@ class RobotModel:
     link_share: Array | None = field(default=None, repr=False)
     link_share_source: str | None = None
     link_share_included: bool = False
+    bias: LinkBias | None = field(default=None, repr=False)
 
     def summary(self) -> str:
         """One line: the model chosen (with the prior's size for the link model) and why."""

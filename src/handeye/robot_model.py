@@ -59,7 +59,7 @@ from handeye.estimation.kinematics import (
 from handeye.estimation.reprojection import CornerProblem, ReprojectionFit, row_response
 from handeye.estimation.uncertainty import floored_jackknife
 from handeye.geometry import rotation_distance, rotvec_from_matrix, translation_distance
-from handeye.records import Refinement, RobotModel, Uncertainty
+from handeye.records import LinkBias, Refinement, RobotModel, Uncertainty
 from handeye.result import Calibration
 
 __all__ = [
@@ -218,9 +218,10 @@ def link_share(
     setup: str,
     choice: RobotModelChoice,
     chosen: str,
-) -> tuple[Array, Array, str]:
+) -> tuple[Array, Array, str, Array]:
     r"""The link errors' share of the covariance of the chosen fit's (X, Y) (12, 12), the
-    covariance ``Sigma_E`` of the link errors it holds fixed, and where that comes from.
+    covariance ``Sigma_E`` of the link errors it holds fixed, where that comes from, and the
+    fit's sensitivity ``G`` (12, 6 (dof - 1)).
 
     A fit that holds the link errors at ``E_0`` has ``x(E) ~ x(E_0) + G (E - E_0)``, ``G`` its
     sensitivity (:func:`~handeye.estimation.kinematics.pose_sensitivity`): errors of covariance
@@ -238,7 +239,28 @@ def link_share(
         sigma = link_estimate_covariance(chain, joints, T_cam_target, setup, fit)
         source = "the link model's estimate"
     G = pose_sensitivity(chain, joints, T_cam_target, setup, fit.X, fit.Y, fit.levels, fit.errors)
-    return G @ sigma @ G.T, sigma, source
+    return G @ sigma @ G.T, sigma, source, G
+
+
+def _bias(
+    chain: Chain, choice: RobotModelChoice, chosen: str, G: Array, sigma: Array, reported: Array
+) -> LinkBias:
+    """The part of the chosen fit's interval that another calibration of the arm shares
+    (:class:`~handeye.records.LinkBias`): for the poses as reported, ``G`` with the prior's
+    ``sigma`` and the ``reported`` covariance without the share; for the link model, its prior's
+    shrinkage with the noise's part of its linearised covariance and the camera levels'
+    perturbations. Not its floored sandwich: at 20 poses and 42 parameters the sandwich
+    scatters widely, and the floor keeps its upward scatter and drops the rest, which made the
+    test of two such calibrations conservative (benchmarks.md, "Compare")."""
+    fit = choice.fits[chosen]
+    if chosen == "poses":
+        return LinkBias(chain.name, G, sigma, reported)
+    assert fit.prior is not None and fit.prior_bias is not None
+    assert fit.noise_covariance is not None and fit.level_perturbations is not None
+    prior = prior_covariance(chain, fit.prior)
+    return LinkBias(
+        chain.name, fit.prior_bias, prior, fit.noise_covariance, fit.level_perturbations
+    )
 
 
 def _record(chain: Chain, choice: RobotModelChoice, mode: str, chosen: str, why: str) -> RobotModel:
@@ -295,7 +317,7 @@ def with_robot_model(
         (m.camera_rotation, m.camera_translation),
     )
     chosen, why = _chosen(choice, mode)
-    share, sigma, source = link_share(
+    share, sigma, source, G = link_share(
         chain, joints[inl], cal.T_cam_target[inl], cal.setup, choice, chosen
     )
     record = replace(
@@ -308,6 +330,9 @@ def with_robot_model(
     if chosen == "poses":
         if mode == "poses" or cal.uncertainty is None:  # as asked: auto's result, bit for bit
             return replace(cal, robot_model=record)
+        assert cal.uncertainty.joint is not None
+        bias = _bias(chain, choice, chosen, G, sigma, cal.uncertainty.joint)
+        record = replace(record, bias=bias)
         held = SHARE_NOTE.format(held="the nominal links", source=source)
         uncertainty = cal.uncertainty.with_link_errors(share, held)
         cov_X, cov_Y = uncertainty.reported
@@ -318,6 +343,7 @@ def with_robot_model(
     uncertainty = Uncertainty.over_poses(
         fit.information, fit.covariance, fit.leave_one_out, floored=FLOORED, influence=fit.influence
     )
+    record = replace(record, bias=_bias(chain, choice, chosen, G, sigma, fit.covariance))
     G = chain.forward(joints, fit.errors)
     loss = cal.refinement.loss if cal.refinement is not None else "none"
     message = "converged" if fit.converged else "the link model's fit did not converge"
@@ -405,5 +431,7 @@ def with_corner_link_share(
     source = f"{record.link_share_source}, through the refinement on the corners"
     held = "their pose-level estimate" if record.errors is not None else "the nominal links"
     note = SHARE_NOTE.format(held=held, source=source)
-    moved = replace(record, link_share=share, link_share_source=source, link_share_included=True)
+    moved = replace(
+        record, link_share=share, link_share_source=source, link_share_included=True, bias=None
+    )
     return moved, uncertainty.with_link_errors(share, note), share
