@@ -29,10 +29,21 @@ axes) and inside the 6-dof 95% ellipsoid (``real_arms.uncertainty``), target 90-
 the interval less the share of the intrinsics calibrated from the same images
 (``intrinsics.share``: the interval before it was added), per configuration and pooled.
 
+THE BOUND (corner model at the truth): per set, the Cramer-Rao bound of X for the data as
+generated: the covariance the corner refinement reports (``refine_reprojection``, the model
+``calibrate_from_images`` fits, here with the intrinsics refined, the robot's white noise at its
+true levels, the board scale known) evaluated AT THE TRUTH (true X, Y, intrinsics, gripper poses,
+the corners each image shows) with the corner noise measured on the set (detected corners
+against their true projections, per coordinate). Its expected median errors: the median of the
+rotation-vector norm and of the translation norm over Monte Carlo draws of a Gaussian with the
+bound's 6x6 covariance of X (:func:`expected_errors`), per set; the rows show the median over
+the sets (p90: the median of the sets' 90th percentiles); also with the intrinsics known.
+
 ``--known-intrinsics`` gives every method the true camera instead (ours then holds it): a
 diagnosis of what the intrinsics calibrated from 12 views cost.
 
-Run: ``python benchmarks/rendered_sets.py [--sets 20] [--images 12]`` (about 17 s a set on 2 cores).
+Run: ``python benchmarks/rendered_sets.py [--sets 20] [--images 12]`` (about 17 s a set on 2 cores;
+``--bound-only``: the bound and the measured corner noise alone, no calibration).
 """
 
 from __future__ import annotations
@@ -42,16 +53,18 @@ import sys
 import tempfile
 import time
 from collections import Counter, defaultdict
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import cv2
 import numpy as np
 
+from handeye.estimation.reprojection import Corners, refine_reprojection
 from handeye.geometry import rotation_distance, transform_from, transform_inverse
 from handeye.sim import Noise
-from handeye.sim.images import CAMERA, ImageNoise, render_image_set
-from handeye.vision import calibrate_intrinsics, detect_board, parse_board
+from handeye.sim.images import CAMERA, ImageNoise, RenderedSet, render_image_set
+from handeye.vision import Detection, calibrate_intrinsics, detect_board, parse_board
 from handeye.vision.pipeline import calibrate_from_images
 from real_arms import INTRINSICS_LEFT_OUT, uncertainty, without_intrinsics_share
 from real_data import opencv_poses  # the same folder: run as a script
@@ -65,6 +78,114 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "ours, robot fixed (the old default)": {"robot_noise": "fixed", "scale": "fixed"},
     'ours, robot_noise="estimated"': {"robot_noise": "estimated", "scale": "fixed"},
 }
+
+
+BOUND = "the bound (corner model at the truth)"
+BOUND_KNOWN = "the bound, intrinsics known"
+#: The bound's model fitted on the corners as detected, started at the truth with the true
+#: noise levels: what the model reaches on these corners (their errors not white: above the bound).
+ORACLE = "the bound's model fitted on the detections from the truth"
+#: Monte Carlo draws per set of the bound's Gaussian (the median to about 1%).
+DRAWS = 20000
+
+
+def true_corners(rs: RenderedSet, detections: list[Detection]) -> tuple[Corners, np.ndarray]:
+    """The corners of the images where the board was found, at their TRUE projections (each
+    detected corner matched to the nearest true one, so that a flipped ordering does not
+    matter), and the detection errors (m, 2): detected less true, pixels (the corners as
+    detected are ``image_points`` plus the errors)."""
+    objects, pixels, errs = [], [], []
+    board = parse_board(rs.board)
+    for d, uv_true in zip(detections, rs.corners, strict=True):
+        if not d.found:
+            continue
+        gap = d.image_points[:, None, :] - uv_true[None, :, :]
+        nearest = np.argmin(np.sum(gap * gap, axis=2), axis=1)
+        objects.append(board.object_points[nearest])
+        pixels.append(uv_true[nearest])
+        errs.append(d.image_points - uv_true[nearest])
+    return Corners.from_views(objects, pixels), np.concatenate(errs)
+
+
+def bound_covariance(
+    rs: RenderedSet,
+    corners: Corners,
+    found: np.ndarray,
+    pixel_sigma: float,
+    noise: Noise,
+    *,
+    refine_intrinsics: bool = True,
+) -> np.ndarray:
+    r"""The Cramer-Rao bound of the globals (X rotation, translation, Y rotation, translation,
+    then the intrinsics when refined): the covariance ``S^{-1}`` the corner refinement reports
+    (the reduced normal equations, the true gripper poses marginalised), evaluated at the truth
+    without a step (``max_iterations=0``): ``corners`` at their true projections, the measured
+    robot poses equal to the true ones (the robot residuals zero, their Jacobian at the truth),
+    the noise levels given (``pixel_sigma`` per coordinate; the robot's white noise, which
+    ``add_noise`` applies as ``R exp([w])``, ``t + v``: the model's robot residuals)."""
+    G = rs.true_T_base_gripper[found]
+    robot = (float(np.radians(noise.robot_rotation_deg)), noise.robot_translation_mm / 1e3)
+    fit = refine_reprojection(
+        G,
+        corners,
+        rs.intrinsics.K,
+        rs.intrinsics.dist,
+        rs.X,
+        rs.Y,
+        setup=rs.setup,
+        pixel_sigma=pixel_sigma,
+        robot_noise=robot,
+        refine_intrinsics=refine_intrinsics,
+        max_iterations=0,
+        model=rs.intrinsics.model,
+    )
+    return fit.covariance
+
+
+def expected_errors(
+    cov_X: np.ndarray, rng: np.random.Generator, draws: int = DRAWS
+) -> tuple[float, float, float, float]:
+    """Median and 90th percentile of the rotation error (deg, the rotation vector's norm) and of
+    the translation error (mm) of X drawn from ``N(0, cov_X)`` (6x6, rotation first)."""
+    e = rng.multivariate_normal(np.zeros(6), cov_X, size=draws, method="eigh")
+    rot = np.degrees(np.linalg.norm(e[:, :3], axis=1))
+    trans = 1e3 * np.linalg.norm(e[:, 3:], axis=1)
+    return (
+        float(np.median(rot)),
+        float(np.median(trans)),
+        float(np.percentile(rot, 90)),
+        float(np.percentile(trans, 90)),
+    )
+
+
+def set_bound(
+    rs: RenderedSet, detections: list[Detection], noise: Noise, rng: np.random.Generator
+) -> dict[str, Any]:
+    """The measured corner noise and the bound's expected errors of one set (both rows)."""
+    found = np.array([d.found for d in detections])
+    corners, err = true_corners(rs, detections)
+    sigma = float(np.sqrt(np.mean(err * err)))  # per coordinate, the bias included
+    out: dict[str, Any] = {"sigma_px": sigma, "bias_px": np.mean(err, axis=0)}
+    for label, refine in ((BOUND, True), (BOUND_KNOWN, False)):
+        cov = bound_covariance(rs, corners, found, sigma, noise, refine_intrinsics=refine)
+        out[label] = expected_errors(cov[:6, :6], rng)
+    detected = Corners(corners.image, corners.object_points, corners.image_points + err)
+    robot = (float(np.radians(noise.robot_rotation_deg)), noise.robot_translation_mm / 1e3)
+    fit = refine_reprojection(
+        rs.T_base_gripper[found],
+        detected,
+        rs.intrinsics.K,
+        rs.intrinsics.dist,
+        rs.X,
+        rs.Y,
+        setup=rs.setup,
+        pixel_sigma=sigma,
+        robot_noise=robot,
+        refine_intrinsics=True,
+        model=rs.intrinsics.model,
+    )
+    out[ORACLE] = errors(fit.X, rs.X)
+    return out
 
 
 def _rt(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -108,6 +229,9 @@ def main() -> int:
         action="store_true",
         help="give every method the true camera (a diagnosis: what the intrinsics cost)",
     )
+    parser.add_argument(
+        "--bound-only", action="store_true", help="the bound and the corner noise alone"
+    )
     parser.add_argument("--setups", nargs="+", choices=SETUPS, default=list(SETUPS))
     parser.add_argument("--boards", nargs="+", choices=BOARDS, default=list(BOARDS))
     args = parser.parse_args()
@@ -119,93 +243,183 @@ def main() -> int:
         f"{args.robot_mm} mm per axis; {ImageNoise()}; OpenCV {cv2.__version__}"
         + ("; every method given the TRUE intrinsics" if args.known_intrinsics else "")
     )
+    variants = dict(VARIANTS)
+    robot = (float(np.radians(args.robot_deg)), args.robot_mm / 1e3)
+    variants[BOUND_MODEL] = {"robot_noise": robot, "refine_intrinsics": True, "scale": "fixed"}
     started = time.perf_counter()
     summary = []
     for spec in args.boards:
         board = parse_board(spec)
         for setup in args.setups:
-            err: dict[str, list[tuple[float, float]]] = defaultdict(list)
-            cover: dict[str, list[dict[str, Any]]] = defaultdict(list)
-            chosen: Counter[str] = Counter()
+            runs = Runs()
             for seed in range(args.sets):
-                with tempfile.TemporaryDirectory(prefix="handeye-rendered-") as tmp:
-                    rs = render_image_set(
-                        Path(tmp),
-                        args.images,
-                        board=board,
-                        setup=setup,
-                        robot_noise=noise,
-                        rng=1000 * BOARDS.index(spec) + 100 * SETUPS.index(setup) + seed,
-                    )
-                    dets = detect_board(tmp, board, workers=args.workers)
-                found = [d for d in dets if d.found]
-                G = rs.T_base_gripper[[d.found for d in dets]]
-                known = rs.intrinsics if args.known_intrinsics else None
-                intr = known or calibrate_intrinsics(found, board)
-                C = opencv_poses(found, board, intr.K, intr.dist)
-                for name, X in opencv_X(G, C, setup).items():
-                    err[f"OpenCV {name}"].append(errors(X, rs.X))
-                for label, options in VARIANTS.items():
-                    ours = calibrate_from_images(
-                        rs.T_base_gripper, dets, board, setup=setup, intrinsics=known, **options
-                    )
-                    err[label].append(errors(ours.X, rs.X))
-                    cover[label].append(uncertainty(ours, rs.X))
-                    bare = without_intrinsics_share(ours)
-                    cover[label + INTRINSICS_LEFT_OUT].append(uncertainty(bare, rs.X))
-                    if label == "ours":
-                        choice = ours.model_choice
-                        chosen[choice.chosen if choice else "(one candidate)"] += 1
-                if not args.known_intrinsics:
-                    held = calibrate_from_images(
-                        rs.T_base_gripper, dets, board, setup=setup, intrinsics=intr, scale="fixed"
-                    )
-                    err["ours, intrinsics held"].append(errors(held.X, rs.X))
-                print(
-                    f"  {spec} {setup} seed {seed}: {len(found)}/{len(dets)} found, "
-                    f"ours {err['ours'][-1][0]:.4f} deg {err['ours'][-1][1]:.3f} mm, "
-                    f"TSAI {err['OpenCV TSAI'][-1][0]:.4f} deg {err['OpenCV TSAI'][-1][1]:.3f} mm",
-                    file=sys.stderr,
-                )
-            summary.append((spec, setup, err, chosen, cover))
+                one_set(args, noise, board, spec, setup, seed, variants, runs)
+            summary.append((spec, setup, runs))
     print(f"\n({time.perf_counter() - started:.0f} s)\n")
     pooled: dict[str, list[dict[str, Any]]] = defaultdict(list)
-    for spec, setup, err, chosen, cover in summary:
-        print(f"### {spec}, {setup}: X error over {args.sets} sets\n")
-        print("| method | rotation median (deg) | p90 | translation median (mm) | p90 |")
-        print("|---|---:|---:|---:|---:|")
-        stats = {}
-        for name, values in err.items():
-            a = np.array(values)
-            stats[name] = (np.median(a, axis=0), np.percentile(a, 90, axis=0))
-        for name in sorted(stats, key=lambda k: stats[k][0][1]):
-            med, p90 = stats[name]
-            print(f"| {name} | {med[0]:.4f} | {p90[0]:.4f} | {med[1]:.3f} | {p90[1]:.3f} |")
-        cv = [k for k in stats if k.startswith("OpenCV")]
-        best_r = min(cv, key=lambda k: stats[k][0][0])
-        best_t = min(cv, key=lambda k: stats[k][0][1])
-        print()
-        for label in VARIANTS:
-            rr = stats[label][0][0] / stats[best_r][0][0]
-            rt = stats[label][0][1] / stats[best_t][0][1]
-            print(
-                f"- {label} / best OpenCV: rotation {rr:.2f} (vs {best_r}), translation "
-                f"{rt:.2f} (vs {best_t}); target <= 0.5: rotation {verdict(rr)}, translation "
-                f"{verdict(rt)}"
-            )
-        if chosen:
-            print(
-                "\nmodels chosen by ours: " + ", ".join(f"{k} {v}" for k, v in chosen.most_common())
-            )
-        print()
-        for label, flags in cover.items():
+    for spec, setup, runs in summary:
+        print_configuration(spec, setup, runs, args.sets, variants)
+        for label, flags in runs.cover.items():
             pooled[label] += flags
-            print(coverage_line(label, flags))
-        print()
-    print(f"#### Coverage pooled over the {len(summary)} configurations\n")
+    if pooled:
+        print(f"#### Coverage pooled over the {len(summary)} configurations\n")
     for label, flags in pooled.items():
         print(coverage_line(label, flags))
     return 0
+
+
+BOUND_MODEL = "ours, the bound's model (robot noise given, intrinsics refined)"
+
+
+@dataclass
+class Runs:
+    """The figures of one configuration over its sets."""
+
+    err: dict[str, list[tuple[float, float]]] = field(default_factory=lambda: defaultdict(list))
+    cover: dict[str, list[dict[str, Any]]] = field(default_factory=lambda: defaultdict(list))
+    chosen: Counter[str] = field(default_factory=Counter)
+    bound: dict[str, list[tuple[float, float, float, float]]] = field(
+        default_factory=lambda: defaultdict(list)
+    )
+    sigma_px: list[float] = field(default_factory=list)
+    bias_px: list[np.ndarray] = field(default_factory=list)
+
+
+def one_set(
+    args: argparse.Namespace,
+    noise: Noise,
+    board: Any,
+    spec: str,
+    setup: str,
+    seed: int,
+    variants: dict[str, dict[str, Any]],
+    runs: Runs,
+) -> None:
+    """Render, detect and calibrate one set (every method), the bound of its data."""
+    err, cover = runs.err, runs.cover
+    with tempfile.TemporaryDirectory(prefix="handeye-rendered-") as tmp:
+        rs = render_image_set(
+            Path(tmp),
+            args.images,
+            board=board,
+            setup=setup,
+            robot_noise=noise,
+            rng=1000 * BOARDS.index(spec) + 100 * SETUPS.index(setup) + seed,
+        )
+        dets = detect_board(tmp, board, workers=args.workers)
+    found = [d for d in dets if d.found]
+    bound = set_bound(rs, dets, noise, np.random.default_rng(seed))
+    runs.sigma_px.append(bound["sigma_px"])
+    runs.bias_px.append(bound["bias_px"])
+    for label in (BOUND, BOUND_KNOWN):
+        runs.bound[label].append(bound[label])
+    runs.err[ORACLE].append(bound[ORACLE])
+    line = (
+        f"  {spec} {setup} seed {seed}: {len(found)}/{len(dets)} found, corner noise "
+        f"{bound['sigma_px']:.4f} px per coordinate, bound {bound[BOUND][0]:.4f} deg "
+        f"{bound[BOUND][1]:.3f} mm, oracle {bound[ORACLE][0]:.4f} deg {bound[ORACLE][1]:.3f} mm"
+    )
+    if args.bound_only:
+        print(line, file=sys.stderr)
+        return
+    G = rs.T_base_gripper[[d.found for d in dets]]
+    known = rs.intrinsics if args.known_intrinsics else None
+    intr = known or calibrate_intrinsics(found, board)
+    C = opencv_poses(found, board, intr.K, intr.dist)
+    for name, X in opencv_X(G, C, setup).items():
+        err[f"OpenCV {name}"].append(errors(X, rs.X))
+    for label, options in variants.items():
+        if known is not None and "refine_intrinsics" in options:
+            continue
+        ours = calibrate_from_images(
+            rs.T_base_gripper, dets, board, setup=setup, intrinsics=known, **options
+        )
+        err[label].append(errors(ours.X, rs.X))
+        cover[label].append(uncertainty(ours, rs.X))
+        bare = without_intrinsics_share(ours)
+        cover[label + INTRINSICS_LEFT_OUT].append(uncertainty(bare, rs.X))
+        if label == "ours":
+            choice = ours.model_choice
+            runs.chosen[choice.chosen if choice else "(one candidate)"] += 1
+    if not args.known_intrinsics:
+        held = calibrate_from_images(
+            rs.T_base_gripper, dets, board, setup=setup, intrinsics=intr, scale="fixed"
+        )
+        err["ours, intrinsics held"].append(errors(held.X, rs.X))
+    print(
+        f"{line}, ours {err['ours'][-1][0]:.4f} deg {err['ours'][-1][1]:.3f} mm, "
+        f"TSAI {err['OpenCV TSAI'][-1][0]:.4f} deg {err['OpenCV TSAI'][-1][1]:.3f} mm",
+        file=sys.stderr,
+    )
+
+
+def print_configuration(
+    spec: str, setup: str, runs: Runs, sets: int, variants: dict[str, dict[str, Any]]
+) -> None:
+    """The table of one configuration: the bound's rows, then every method by its translation
+    median; the ratios to the best OpenCV method; the reading against the 0.5x target."""
+    sig = np.array(runs.sigma_px)
+    bias = np.abs(np.array(runs.bias_px))
+    print(f"### {spec}, {setup}: X error over {sets} sets\n")
+    print(
+        f"corner noise measured (detected less true projection, per coordinate, RMS): median "
+        f"{np.median(sig):.4f} px (sets {sig.min():.4f}-{sig.max():.4f}), |mean| at most "
+        f"{bias.max():.4f} px\n"
+    )
+    print("| method | rotation median (deg) | p90 | translation median (mm) | p90 |")
+    print("|---|---:|---:|---:|---:|")
+    bound = {k: np.median(np.array(v), axis=0) for k, v in runs.bound.items()}
+    for label, b in bound.items():
+        print(f"| {label} | {b[0]:.4f} | {b[2]:.4f} | {b[1]:.3f} | {b[3]:.3f} |")
+    stats = {}
+    for name, values in runs.err.items():
+        a = np.array(values)
+        stats[name] = (np.median(a, axis=0), np.percentile(a, 90, axis=0))
+    for name in sorted(stats, key=lambda k: stats[k][0][1]):
+        med, p90 = stats[name]
+        print(f"| {name} | {med[0]:.4f} | {p90[0]:.4f} | {med[1]:.3f} | {p90[1]:.3f} |")
+    print()
+    cv = [k for k in stats if k.startswith("OpenCV")]
+    if not cv:
+        return
+    best_r = min(cv, key=lambda k: stats[k][0][0])
+    best_t = min(cv, key=lambda k: stats[k][0][1])
+    b = bound[BOUND]
+    for label in (*[v for v in variants if v in stats], BOUND):
+        med = stats[label][0] if label in stats else b[:2]
+        rr, rt = med[0] / stats[best_r][0][0], med[1] / stats[best_t][0][1]
+        tail = (
+            f"; target <= 0.5: rotation {verdict(rr)}, translation {verdict(rt)}"
+            if label != BOUND
+            else ""
+        )
+        versus = f"; / the bound: rotation {med[0] / b[0]:.2f}, translation {med[1] / b[1]:.2f}"
+        print(
+            f"- {label} / best OpenCV: rotation {rr:.2f} (vs {best_r}), translation "
+            f"{rt:.2f} (vs {best_t}){tail}{versus if label != BOUND else ''}"
+        )
+    goal_r, goal_t = 0.5 * stats[best_r][0][0], 0.5 * stats[best_t][0][1]
+    print(
+        f"- the target, 0.5x best OpenCV: rotation {goal_r:.4f} deg, translation {goal_t:.3f} mm; "
+        f"the bound {b[0]:.4f} deg, {b[1]:.3f} mm: rotation "
+        f"{feasible(goal_r, b[0])}, translation {feasible(goal_t, b[1])}"
+    )
+    if runs.chosen:
+        print(
+            "\nmodels chosen by ours: "
+            + ", ".join(f"{k} {v}" for k, v in runs.chosen.most_common())
+        )
+    print()
+    for label, flags in runs.cover.items():
+        print(coverage_line(label, flags))
+    print()
+
+
+def feasible(goal: float, bound: float) -> str:
+    """Whether a median error ``goal`` is above the bound's expected median (reachable)."""
+    if goal < bound:
+        return f"INFEASIBLE (the target is {goal / bound:.2f}x the bound)"
+    return f"feasible (the target is {goal / bound:.2f}x the bound)"
 
 
 def coverage_line(label: str, flags: list[dict[str, Any]]) -> str:
