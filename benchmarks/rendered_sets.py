@@ -60,7 +60,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from handeye.estimation.reprojection import Corners, refine_reprojection
+from handeye.estimation.reprojection import Corners, ReprojectionFit, refine_reprojection
 from handeye.geometry import rotation_distance, transform_from, transform_inverse
 from handeye.sim import Noise
 from handeye.sim.images import CAMERA, ImageNoise, RenderedSet, render_image_set
@@ -107,6 +107,36 @@ def true_corners(rs: RenderedSet, detections: list[Detection]) -> tuple[Corners,
     return Corners.from_views(objects, pixels), np.concatenate(errs)
 
 
+def model_fit(
+    rs: RenderedSet,
+    G: np.ndarray,
+    corners: Corners,
+    pixel_sigma: float,
+    noise: Noise,
+    *,
+    refine_intrinsics: bool = True,
+    max_iterations: int = 50,
+) -> ReprojectionFit:
+    """The corner model of the bound (the robot's white noise at its true levels, the pixel
+    noise ``pixel_sigma`` per coordinate, the intrinsics refined or held, the board scale known)
+    fitted to the robot poses ``G`` and ``corners`` from the truth (X, Y, the intrinsics)."""
+    robot = (float(np.radians(noise.robot_rotation_deg)), noise.robot_translation_mm / 1e3)
+    return refine_reprojection(
+        G,
+        corners,
+        rs.intrinsics.K,
+        rs.intrinsics.dist,
+        rs.X,
+        rs.Y,
+        setup=rs.setup,
+        pixel_sigma=pixel_sigma,
+        robot_noise=robot,
+        refine_intrinsics=refine_intrinsics,
+        max_iterations=max_iterations,
+        model=rs.intrinsics.model,
+    )
+
+
 def bound_covariance(
     rs: RenderedSet,
     corners: Corners,
@@ -124,20 +154,8 @@ def bound_covariance(
     the noise levels given (``pixel_sigma`` per coordinate; the robot's white noise, which
     ``add_noise`` applies as ``R exp([w])``, ``t + v``: the model's robot residuals)."""
     G = rs.true_T_base_gripper[found]
-    robot = (float(np.radians(noise.robot_rotation_deg)), noise.robot_translation_mm / 1e3)
-    fit = refine_reprojection(
-        G,
-        corners,
-        rs.intrinsics.K,
-        rs.intrinsics.dist,
-        rs.X,
-        rs.Y,
-        setup=rs.setup,
-        pixel_sigma=pixel_sigma,
-        robot_noise=robot,
-        refine_intrinsics=refine_intrinsics,
-        max_iterations=0,
-        model=rs.intrinsics.model,
+    fit = model_fit(
+        rs, G, corners, pixel_sigma, noise, refine_intrinsics=refine_intrinsics, max_iterations=0
     )
     return fit.covariance
 
@@ -170,20 +188,7 @@ def set_bound(
         cov = bound_covariance(rs, corners, found, sigma, noise, refine_intrinsics=refine)
         out[label] = expected_errors(cov[:6, :6], rng)
     detected = Corners(corners.image, corners.object_points, corners.image_points + err)
-    robot = (float(np.radians(noise.robot_rotation_deg)), noise.robot_translation_mm / 1e3)
-    fit = refine_reprojection(
-        rs.T_base_gripper[found],
-        detected,
-        rs.intrinsics.K,
-        rs.intrinsics.dist,
-        rs.X,
-        rs.Y,
-        setup=rs.setup,
-        pixel_sigma=sigma,
-        robot_noise=robot,
-        refine_intrinsics=True,
-        model=rs.intrinsics.model,
-    )
+    fit = model_fit(rs, rs.T_base_gripper[found], detected, sigma, noise)
     out[ORACLE] = errors(fit.X, rs.X)
     return out
 
