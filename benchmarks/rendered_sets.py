@@ -37,10 +37,17 @@ the corners each image shows) with the corner noise measured on the set (detecte
 against their true projections, per coordinate). Its expected median errors: the median of the
 rotation-vector norm and of the translation norm over Monte Carlo draws of a Gaussian with the
 bound's 6x6 covariance of X (:func:`expected_errors`), per set; the rows show the median over
-the sets (p90: the median of the sets' 90th percentiles); also with the intrinsics known.
+the sets (p90: the median of the sets' 90th percentiles); also with the intrinsics known. And
+the bound's model fitted on the corners AS DETECTED, started at the truth (``ORACLE``): where
+it lands on the bound the detections' errors are the white noise the bound assumes; where it
+lands above, they are not (and no estimator of the corner model reaches the bound on them).
 
 ``--known-intrinsics`` gives every method the true camera instead (ours then holds it): a
 diagnosis of what the intrinsics calibrated from 12 views cost.
+
+``--check-bound DRAWS`` checks the bound against the model's own estimates on data drawn from the
+model at the truth (:func:`check_bound`); ``--subpix HALF_WINDOW`` refines the chessboard corners
+by ``cv2.cornerSubPix`` for every method (a diagnosis of the detector's per-image error).
 
 Run: ``python benchmarks/rendered_sets.py [--sets 20] [--images 12]`` (about 17 s a set on 2 cores;
 ``--bound-only``: the bound and the measured corner noise alone, no calibration).
@@ -53,7 +60,7 @@ import sys
 import tempfile
 import time
 from collections import Counter, defaultdict
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -61,9 +68,15 @@ import cv2
 import numpy as np
 
 from handeye.estimation.reprojection import Corners, ReprojectionFit, refine_reprojection
-from handeye.geometry import rotation_distance, transform_from, transform_inverse
+from handeye.geometry import (
+    rotation_distance,
+    tangent_difference,
+    transform_from,
+    transform_inverse,
+)
 from handeye.sim import Noise
 from handeye.sim.images import CAMERA, ImageNoise, RenderedSet, render_image_set
+from handeye.sim.trajectories import add_noise
 from handeye.vision import Detection, calibrate_intrinsics, detect_board, parse_board
 from handeye.vision.pipeline import calibrate_from_images
 from real_arms import INTRINSICS_LEFT_OUT, uncertainty, without_intrinsics_share
@@ -193,6 +206,55 @@ def set_bound(
     return out
 
 
+def check_bound(
+    rs: RenderedSet,
+    detections: list[Detection],
+    noise: Noise,
+    draws: int,
+    rng: np.random.Generator,
+) -> tuple[float, tuple[float, float], tuple[float, float]]:
+    """The bound against the model's own estimates: ``draws`` data sets drawn from the model at
+    the truth (the corners at their true projections plus white noise of the measured level,
+    the robot poses with the simulation's white noise), each fitted by :func:`model_fit`.
+    Returns the mean of ``e^T C^-1 e`` over the draws (6 when the bound ``C`` is the estimate's
+    covariance), their median errors (deg, mm) and the bound's expected ones."""
+    found = np.array([d.found for d in detections])
+    corners, err = true_corners(rs, detections)
+    sigma = float(np.sqrt(np.mean(err * err)))
+    cov = bound_covariance(rs, corners, found, sigma, noise)[:6, :6]
+    info = np.linalg.inv(cov)
+    G_true = rs.true_T_base_gripper[found]
+    chi2, errs = [], []
+    for _ in range(draws):
+        uv = corners.image_points + sigma * rng.standard_normal(corners.image_points.shape)
+        G = add_noise(
+            G_true, np.radians(noise.robot_rotation_deg), noise.robot_translation_mm / 1e3, rng
+        )
+        fit = model_fit(rs, G, Corners(corners.image, corners.object_points, uv), sigma, noise)
+        e = tangent_difference(rs.X, fit.X)
+        chi2.append(float(e @ info @ e))
+        errs.append(errors(fit.X, rs.X))
+    med = np.median(np.array(errs), axis=0)
+    expected = expected_errors(cov, rng)
+    return float(np.mean(chi2)), (float(med[0]), float(med[1])), expected[:2]
+
+
+def subpixel(detections: list[Detection], window: int) -> list[Detection]:
+    """The detections with their corners refined by ``cv2.cornerSubPix`` (half-window
+    ``window`` px) on their images: a diagnosis of the chessboard detector's error."""
+    criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4)
+    out = []
+    for d in detections:
+        if not d.found:
+            out.append(d)
+            continue
+        gray = cv2.imread(d.path, cv2.IMREAD_GRAYSCALE)
+        start = d.image_points.astype(np.float32).reshape(-1, 1, 2)
+        uv = cv2.cornerSubPix(gray, start, (window, window), (-1, -1), criteria)
+        out.append(replace(d, image_points=uv.reshape(-1, 2).astype(np.float64)))
+    return out
+
+
 def _rt(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return T[:, :3, :3], T[:, :3, 3:]
 
@@ -237,6 +299,21 @@ def main() -> int:
     parser.add_argument(
         "--bound-only", action="store_true", help="the bound and the corner noise alone"
     )
+    parser.add_argument(
+        "--subpix",
+        type=int,
+        default=0,
+        metavar="HALF_WINDOW",
+        help="refine the chessboard corners by cv2.cornerSubPix for every method (a diagnosis)",
+    )
+    parser.add_argument(
+        "--check-bound",
+        type=int,
+        default=0,
+        metavar="DRAWS",
+        help="on the first set of each configuration, the bound against the model's estimates "
+        "on DRAWS data sets drawn from the model at the truth",
+    )
     parser.add_argument("--setups", nargs="+", choices=SETUPS, default=list(SETUPS))
     parser.add_argument("--boards", nargs="+", choices=BOARDS, default=list(BOARDS))
     args = parser.parse_args()
@@ -247,6 +324,11 @@ def main() -> int:
         f"{np.round(CAMERA.dist, 4).tolist()}; robot noise {args.robot_deg} deg, "
         f"{args.robot_mm} mm per axis; {ImageNoise()}; OpenCV {cv2.__version__}"
         + ("; every method given the TRUE intrinsics" if args.known_intrinsics else "")
+        + (
+            f"; chessboard corners refined by cv2.cornerSubPix, half-window {args.subpix} px"
+            if args.subpix
+            else ""
+        )
     )
     variants = dict(VARIANTS)
     robot = (float(np.radians(args.robot_deg)), args.robot_mm / 1e3)
@@ -288,6 +370,7 @@ class Runs:
     )
     sigma_px: list[float] = field(default_factory=list)
     bias_px: list[np.ndarray] = field(default_factory=list)
+    check: tuple[float, tuple[float, float], tuple[float, float]] | None = None
 
 
 def one_set(
@@ -312,7 +395,11 @@ def one_set(
             rng=1000 * BOARDS.index(spec) + 100 * SETUPS.index(setup) + seed,
         )
         dets = detect_board(tmp, board, workers=args.workers)
+        if args.subpix and spec.startswith("chessboard"):
+            dets = subpixel(dets, args.subpix)
     found = [d for d in dets if d.found]
+    if args.check_bound and seed == 0:
+        runs.check = check_bound(rs, dets, noise, args.check_bound, np.random.default_rng(seed))
     bound = set_bound(rs, dets, noise, np.random.default_rng(seed))
     runs.sigma_px.append(bound["sigma_px"])
     runs.bias_px.append(bound["bias_px"])
@@ -371,6 +458,14 @@ def print_configuration(
         f"{np.median(sig):.4f} px (sets {sig.min():.4f}-{sig.max():.4f}), |mean| at most "
         f"{bias.max():.4f} px\n"
     )
+    if runs.check is not None:
+        chi2, med, expected = runs.check
+        print(
+            f"the bound against the model's estimates on data drawn from the model at the truth "
+            f"(set 0): mean e^T C^-1 e {chi2:.2f} (6 when the bound is their covariance); median "
+            f"errors {med[0]:.4f} deg, {med[1]:.3f} mm; the bound's {expected[0]:.4f} deg, "
+            f"{expected[1]:.3f} mm\n"
+        )
     print("| method | rotation median (deg) | p90 | translation median (mm) | p90 |")
     print("|---|---:|---:|---:|---:|")
     bound = {k: np.median(np.array(v), axis=0) for k, v in runs.bound.items()}

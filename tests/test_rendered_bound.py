@@ -99,9 +99,12 @@ def test_expected_errors_of_an_isotropic_gaussian() -> None:
 def test_the_bound_row_of_the_script() -> None:
     out = run_benchmark(
         "rendered_sets.py", "--sets", "1", "--images", "6", "--workers", "1", "--bound-only",
-        "--setups", "eye-to-hand", "--boards", rendered_sets.BOARDS[0],
+        "--setups", "eye-to-hand", "--boards", rendered_sets.BOARDS[0], "--check-bound", "8",
+        "--subpix", "5",
     )  # fmt: skip
     row = next(line for line in out.splitlines() if line.startswith(f"| {rendered_sets.BOUND} |"))
     cells = [float(c) for c in row.strip("|").split("|")[1:]]
     assert 0 < cells[0] < 0.2 and 0 < cells[2] < 0.5  # deg, mm: a bound, not a failure
-    assert "corner noise measured" in out
+    assert "corner noise measured" in out and "cornerSubPix, half-window 5 px" in out
+    chi2 = float(out.split("mean e^T C^-1 e ")[1].split()[0])
+    assert 1.0 < chi2 < 15.0  # 6 on average; 8 draws
