@@ -43,7 +43,9 @@ it lands on the bound the detections' errors are the white noise the bound assum
 lands above, they are not (and no estimator of the corner model reaches the bound on them).
 
 ``--known-intrinsics`` gives every method the true camera instead (ours then holds it): a
-diagnosis of what the intrinsics calibrated from 12 views cost.
+diagnosis of what the intrinsics calibrated from 12 views cost. ``--variant NAME=JSON`` adds a
+variant of ours (keywords of ``calibrate_from_images`` as a JSON object, e.g.
+``'intrinsics refined={"refine_intrinsics": true}'``).
 
 ``--check-bound DRAWS`` checks the bound against the model's own estimates on data drawn from the
 model at the truth (:func:`check_bound`); ``--subpix HALF_WINDOW`` refines the chessboard corners
@@ -56,6 +58,7 @@ Run: ``python benchmarks/rendered_sets.py [--sets 20] [--images 12]`` (about 17 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import tempfile
 import time
@@ -314,6 +317,13 @@ def main() -> int:
         help="on the first set of each configuration, the bound against the model's estimates "
         "on DRAWS data sets drawn from the model at the truth",
     )
+    parser.add_argument(
+        "--variant",
+        action="append",
+        default=[],
+        metavar="NAME=JSON",
+        help="another variant of ours: keywords of calibrate_from_images as a JSON object",
+    )
     parser.add_argument("--setups", nargs="+", choices=SETUPS, default=list(SETUPS))
     parser.add_argument("--boards", nargs="+", choices=BOARDS, default=list(BOARDS))
     args = parser.parse_args()
@@ -333,6 +343,9 @@ def main() -> int:
     variants = dict(VARIANTS)
     robot = (float(np.radians(args.robot_deg)), args.robot_mm / 1e3)
     variants[BOUND_MODEL] = {"robot_noise": robot, "refine_intrinsics": True, "scale": "fixed"}
+    for spec in args.variant:
+        name, _, options = spec.partition("=")
+        variants[f"ours, {name}"] = json.loads(options)
     started = time.perf_counter()
     summary = []
     for spec in args.boards:
