@@ -98,6 +98,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
 
 BOUND = "the bound (corner model at the truth)"
 BOUND_KNOWN = "the bound, intrinsics known"
+BOUND_MODEL = "ours, the bound's model (robot noise given, intrinsics refined)"
 #: The bound's model fitted on the corners as detected, started at the truth with the true
 #: noise levels: what the model reaches on these corners (their errors not white: above the bound).
 ORACLE = "the bound's model fitted on the detections from the truth"
@@ -366,9 +367,6 @@ def main() -> int:
     for label, flags in pooled.items():
         print(coverage_line(label, flags))
     return 0
-
-
-BOUND_MODEL = "ours, the bound's model (robot noise given, intrinsics refined)"
 
 
 @dataclass
