@@ -25,9 +25,9 @@ from handeye.estimation.kinematics import (
     LinkProblem,
     RobotModelChoice,
     choose_robot_model,
+    covariance_parts,
     gauge_projector,
     pose_sensitivity,
-    prior_parts,
 )
 from handeye.geometry import (
     matrix_from_rotvec,
@@ -285,7 +285,7 @@ def test_the_prior_bias_is_the_shrinkage_of_the_arms_link_errors(seed: int) -> N
     problem.estimate_levels = False
     state = State((d["X"], d["Y"], *(np.eye(4) for _ in range(problem.k))))
     solution = least_squares(problem, state, fixed=problem.gauge())
-    noise, B = prior_parts(problem, solution, problem.gauge())
+    noise, B, _ = covariance_parts(problem, solution, problem.gauge())
     moved = tangent_difference(np.stack(solution.state.globals[:2]), np.stack([d["X"], d["Y"]]))
     e = np.concatenate([np.r_[rotvec_from_matrix(E[:3, :3]), E[:3, 3]] for E in d["E"]])
     assert np.linalg.norm(moved) > 1e-5  # the prior does pull
@@ -322,7 +322,9 @@ def test_the_link_models_bias_record_splits_its_linearised_covariance() -> None:
         return covariance_of(S, problem.gauge())[:12, :12]
 
     problem = LinkProblem(d["chain"], d["q"], d["C"], "eye-in-hand", tuple(levels), prior)
-    E = kinematics.level_perturbations(problem, state, np.ones(20 + problem.k), problem.gauge())
+    problem.estimate_levels = False
+    at_state = least_squares(problem, state, fixed=problem.gauge(), max_iterations=0)
+    _, _, E = covariance_parts(problem, at_state, problem.gauge())
     for c in range(2):
         step = np.ones(2)
         step[c] = np.exp(0.5e-3)  # sigma_c, so p_c = sigma_c^2 moves by a factor exp(1e-3)

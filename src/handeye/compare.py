@@ -682,7 +682,7 @@ def _terms(a: _Side, b: _Side) -> tuple[_Side, ...]:
     ba, bb = a.bias, b.bias
     if ba is None or bb is None or ba.chain != bb.chain:
         return a, b
-    if ba.sensitivity.shape != bb.sensitivity.shape:
+    if ba.sensitivity.shape != bb.sensitivity.shape:  # not the same chain after all
         return a, b
     D = ba.sensitivity - bb.sensitivity
     bad = np.isnan(np.diag(a.covariance)) | np.isnan(np.diag(b.covariance))

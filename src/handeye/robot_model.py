@@ -242,19 +242,14 @@ def link_share(
     return G @ sigma @ G.T, sigma, source, G
 
 
-def _bias(
-    chain: Chain, choice: RobotModelChoice, chosen: str, G: Array, sigma: Array, reported: Array
-) -> LinkBias:
-    """The part of the chosen fit's interval that another calibration of the arm shares
-    (:class:`~handeye.records.LinkBias`): for the poses as reported, ``G`` with the prior's
-    ``sigma`` and the ``reported`` covariance without the share; for the link model, its prior's
-    shrinkage with the noise's part of its linearised covariance and the camera levels'
-    perturbations. Not its floored sandwich: at 20 poses and 42 parameters the sandwich
-    scatters widely, and the floor keeps its upward scatter and drops the rest, which made the
-    test of two such calibrations conservative (benchmarks.md, "Compare")."""
-    fit = choice.fits[chosen]
-    if chosen == "poses":
-        return LinkBias(chain.name, G, sigma, reported)
+def _link_bias(chain: Chain, fit: LinkFit) -> LinkBias:
+    """The part of a link fit's interval that another calibration of the arm shares
+    (:class:`~handeye.records.LinkBias`): its prior's shrinkage, with the noise's part of its
+    linearised covariance and the camera levels' perturbations. Not its floored sandwich: at
+    20 poses and 42 parameters the sandwich scatters widely, and the floor keeps its upward
+    scatter and drops the rest, which made the test of two such calibrations conservative
+    (benchmarks.md, "Compare"). (For the poses as reported: their sensitivity ``G``, the
+    prior's covariance and their covariance without the share.)"""
     assert fit.prior is not None and fit.prior_bias is not None
     assert fit.noise_covariance is not None and fit.level_perturbations is not None
     prior = prior_covariance(chain, fit.prior)
@@ -331,7 +326,7 @@ def with_robot_model(
         if mode == "poses" or cal.uncertainty is None:  # as asked: auto's result, bit for bit
             return replace(cal, robot_model=record)
         assert cal.uncertainty.joint is not None
-        bias = _bias(chain, choice, chosen, G, sigma, cal.uncertainty.joint)
+        bias = LinkBias(chain.name, G, sigma, cal.uncertainty.joint)
         record = replace(record, bias=bias)
         held = SHARE_NOTE.format(held="the nominal links", source=source)
         uncertainty = cal.uncertainty.with_link_errors(share, held)
@@ -343,7 +338,7 @@ def with_robot_model(
     uncertainty = Uncertainty.over_poses(
         fit.information, fit.covariance, fit.leave_one_out, floored=FLOORED, influence=fit.influence
     )
-    record = replace(record, bias=_bias(chain, choice, chosen, G, sigma, fit.covariance))
+    record = replace(record, bias=_link_bias(chain, fit))
     G = chain.forward(joints, fit.errors)
     loss = cal.refinement.loss if cal.refinement is not None else "none"
     message = "converged" if fit.converged else "the link model's fit did not converge"

@@ -75,14 +75,13 @@ __all__ = [
     "Prior",
     "RobotModelChoice",
     "choose_robot_model",
+    "covariance_parts",
     "estimate_prior",
     "fit_links",
-    "level_perturbations",
     "link_information",
     "pose_influence",
     "prior_dict",
     "prior_from_dict",
-    "prior_parts",
     "refit_held_out",
 ]
 
@@ -295,7 +294,7 @@ class LinkFit:
     errors ``e``: a bias of covariance ``B P_E^-1 B^T`` under the prior, the rest of
     ``covariance``, and common to two fits of one arm; ``level_perturbations`` (2, 12, 12)
     what the estimated camera levels add to the uncertainty of ``noise_covariance``
-    (:func:`level_perturbations`)."""
+    (:func:`covariance_parts`)."""
 
     X: Array
     Y: Array
@@ -537,8 +536,7 @@ def fit_links(
     held *= problem._scale() / np.repeat(np.asarray(metric, dtype=np.float64), 3)
     noise = bias = perturbations = None
     if problem.k:
-        noise, bias = prior_parts(problem, sol, fixed)
-        perturbations = level_perturbations(problem, sol.state, sol.weights, fixed)
+        noise, bias, perturbations = covariance_parts(problem, sol, fixed)
     cov = covariance_of(sol.reduced.S, fixed)[:12, :12]
     E = problem.link_errors(sol.state)
     return LinkFit(
@@ -562,42 +560,31 @@ def fit_links(
     )
 
 
-def prior_parts(
+def covariance_parts(
     problem: LinkProblem, solution: Solution, fixed: Array | None
-) -> tuple[Array, Array]:
-    """The two parts of a link fit's covariance of (X, Y) (:class:`LinkFit`): the noise's
-    ``(S^-1 F S^-1)`` (12, 12) and the prior's bias ``-(S^-1)_xE P_E`` (12, 6 (dof - 1)), from
-    the prior's information ``P`` (its rows) and the camera's ``F = S - P``."""
-    n = len(problem.q)
-    lin = problem.linearize(solution.state, solution.evaluation)
-    rows = lin.Jg[n:].reshape(-1, lin.Jg.shape[2])
-    S = solution.reduced.S
-    P = rows.T @ (rows * np.repeat(solution.weights[n:], 6)[:, None])
-    C = covariance_of(S, fixed)
-    return (C @ (S - P) @ C)[:12, :12], -C[:12, 12:] @ P[12:, 12:]
-
-
-def level_perturbations(
-    problem: LinkProblem, state: State, weights: Array, fixed: Array | None
-) -> Array:
-    r"""What the camera levels a link fit estimated add to the uncertainty of its covariance
-    ``C`` of (X, Y) (2, 12, 12): the perturbations ``E_c`` of Kenward and Roger's law in
+) -> tuple[Array, Array, Array]:
+    r"""The parts of a link fit's covariance ``C = S^-1`` of (X, Y) (:class:`LinkFit`), from
+    one linearisation at its optimum: the noise's ``S^-1 F S^-1`` (12, 12) and the prior's bias
+    ``-(S^-1)_xE P_E`` (12, 6 (dof - 1)), ``P`` the prior's information (its rows) and
+    ``F = S - P`` the camera's; and what the estimated camera levels add to the uncertainty of
+    ``C`` (2, 12, 12), the perturbations ``E_c`` of Kenward and Roger's law in
     :mod:`handeye.compare`. Each level ``p_c = sigma_c^2`` (rotation, translation) is a sum of
     squares over ``nu_c = 3 n - sum h`` degrees of freedom (:meth:`LinkProblem.update_noise`),
     so ``Var(p_hat_c / p_c) = 2 / nu_c``; the information of the camera's rows ``F_c`` scales as
     ``1 / p_c``, so ``dC = C F_c C (p_hat_c / p_c - 1)`` and ``E_c = C F_c C sqrt(2 / nu_c)``."""
-    n = len(problem.q)
-    ev = problem.evaluate(state)
-    lin = problem.linearize(state, ev)
-    reduced = normal_equations(lin, ev, weights, 0.0)
-    h, _ = hat_diagonal(lin, weights, reduced)
-    C = covariance_of(reduced.S, fixed)
-    out = np.zeros((2, 12, 12))
+    n, w = len(problem.q), solution.weights
+    lin = problem.linearize(solution.state, solution.evaluation)
+    S = solution.reduced.S
+    rows = lin.Jg[n:].reshape(-1, lin.Jg.shape[2])
+    P = rows.T @ (rows * np.repeat(w[n:], 6)[:, None])
+    C = covariance_of(S, fixed)
+    h, _ = hat_diagonal(lin, w, solution.reduced)
+    levels = np.zeros((2, 12, 12))
     for j, c in enumerate((slice(0, 3), slice(3, 6))):
-        J = lin.Jg[:n, c] * np.sqrt(weights[:n])[:, None, None]
+        J = lin.Jg[:n, c] * np.sqrt(w[:n])[:, None, None]
         nu = max(3 * n - float(np.sum(h[:n, c])), 1.0)
-        out[j] = (C @ np.einsum("nki,nkj->ij", J, J) @ C)[:12, :12] * np.sqrt(2.0 / nu)
-    return out
+        levels[j] = (C @ np.einsum("nki,nkj->ij", J, J) @ C)[:12, :12] * np.sqrt(2.0 / nu)
+    return (C @ (S - P) @ C)[:12, :12], -C[:12, 12:] @ P[12:, 12:], levels
 
 
 def refit_held_out(
